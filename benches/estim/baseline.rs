@@ -13,7 +13,9 @@
 //!   $V = \tfrac12 K S - U$, which equals $(I - KH) P (I - KH)^\mathsf{T} + K R K^\mathsf{T}$
 //!   for any gain $K$;
 //! - every inner loop runs down a column (nalgebra is column-major), so it is a contiguous
-//!   `axpy` the compiler vectorizes.
+//!   `axpy` the compiler vectorizes; the sums of a block of rows stay in registers and
+//!   start from the first product;
+//! - the mirror writes the upper triangle column by column (contiguous stores).
 //!
 //! Shared by the bench (`benches/estim.rs`) and the integration test (`tests/baseline.rs`)
 //! through `#[path]`, so there is one copy.
@@ -42,10 +44,38 @@ fn block_rows<T>() -> usize {
     (32 / core::mem::size_of::<T>()).clamp(1, MAX_BLOCK)
 }
 
+/// The sums $\sum_k a_{ik}\,b(k, j)$ of the `rows` rows from `r0` of column `j`, kept in
+/// registers, started from the first product (not from zero, which would cost an addition
+/// the compiler may not drop).
+#[inline(always)]
+fn block<T: RealField + Copy, const R: usize, const K: usize>(
+    a: &SMatrix<T, R, K>,
+    b: &impl Fn(usize, usize) -> T,
+    j: usize,
+    r0: usize,
+    rows: usize,
+) -> [T; MAX_BLOCK] {
+    let mut s = [T::zero(); MAX_BLOCK];
+    if K == 0 {
+        return s;
+    }
+    let f = b(0, j);
+    for l in 0..rows {
+        s[l] = a[(r0 + l, 0)] * f;
+    }
+    for k in 1..K {
+        let f = b(k, j);
+        for l in 0..rows {
+            s[l] += a[(r0 + l, k)] * f;
+        }
+    }
+    s
+}
+
 /// The product kernel: for every column `j < C` of a result, the sums
 /// $\sum_k a_{ik}\,b(k, j)$ for the rows `i` of the blocks of [`block_rows`] rows that reach
 /// the diagonal (`lower`: the blocks that hold rows `i ≥ j`) or for all rows, handed to
-/// `out(i, j, sum)`. Each block's sums stay in registers over `k`.
+/// `out(i, j, sum)`. Each block's sums stay in registers over `k` ([`block`]).
 #[inline(always)]
 fn columns<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
     a: &SMatrix<T, R, K>,
@@ -53,34 +83,22 @@ fn columns<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
     lower: bool,
     mut out: impl FnMut(usize, usize, T),
 ) {
-    let block = block_rows::<T>();
-    let full = R / block;
-    let rem = R % block;
+    let rows = block_rows::<T>();
+    let full = R / rows;
+    let rem = R % rows;
     for j in 0..C {
-        let mut b0 = if lower { j / block } else { 0 };
+        let mut b0 = if lower { j / rows } else { 0 };
         while b0 < full {
-            let r0 = b0 * block;
-            let mut acc = [T::zero(); MAX_BLOCK];
-            for k in 0..K {
-                let f = b(k, j);
-                for (l, acc) in acc.iter_mut().enumerate().take(block) {
-                    *acc += a[(r0 + l, k)] * f;
-                }
-            }
-            for (l, acc) in acc.iter().enumerate().take(block) {
+            let r0 = b0 * rows;
+            let acc = block::<T, R, K>(a, &b, j, r0, rows);
+            for (l, acc) in acc.iter().enumerate().take(rows) {
                 out(r0 + l, j, *acc);
             }
             b0 += 1;
         }
         if rem > 0 {
-            let r0 = full * block;
-            let mut acc = [T::zero(); MAX_BLOCK];
-            for k in 0..K {
-                let f = b(k, j);
-                for (l, acc) in acc.iter_mut().enumerate().take(rem) {
-                    *acc += a[(r0 + l, k)] * f;
-                }
-            }
+            let r0 = full * rows;
+            let acc = block::<T, R, K>(a, &b, j, r0, rem);
             for (l, acc) in acc.iter().enumerate().take(rem) {
                 out(r0 + l, j, *acc);
             }
@@ -88,12 +106,13 @@ fn columns<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
     }
 }
 
-/// Copies the lower triangle of `a` onto its upper one.
+/// Copies the lower triangle of `a` onto its upper one, column by column of the
+/// destination (contiguous, so the copies can be stored in pairs).
 #[inline(always)]
 fn mirror_lower<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) {
-    for j in 0..N {
-        for i in (j + 1)..N {
-            a[(j, i)] = a[(i, j)];
+    for j in 1..N {
+        for i in 0..j {
+            a[(i, j)] = a[(j, i)];
         }
     }
 }

@@ -8,7 +8,10 @@
 //! call, so every result is stored as a real filter stores it.
 //!
 //! - `estim`: [`KalmanFilter`] with a `(DiscreteLinearSystem, DiscreteNoise)` process and a
-//!   [`LinearMeasurement`], as a user writes it.
+//!   [`LinearMeasurement`], as a user writes it (dense `H`, like every peer).
+//! - `estim-selector`: the same, with `H` declared a selector
+//!   ([`LinearMeasurement::selecting`]; all three models measure states directly): the
+//!   structure a model can declare, against the dense baseline.
 //! - `baseline`: the hand-written fixed-size step of [`baseline`].
 //! - `adskalman`: its `TransitionModelLinearNoControl::predict` and
 //!   `ObservationModel::update` with `CovarianceUpdateMethod::JosephForm` (called
@@ -60,17 +63,65 @@ pub(crate) struct EstimSubject<T: Real, const N: usize, const M: usize> {
 
 impl<T: Real, const N: usize, const M: usize> EstimSubject<T, N, M> {
     pub(crate) fn new(m: &Model<T, N, M>) -> Self {
+        Self::with_sensor(m, LinearMeasurement::new(m.h, m.r).expect("H, R"))
+    }
+
+    fn with_sensor(m: &Model<T, N, M>, sensor: LinearMeasurement<T, N, M>) -> Self {
         Self {
             kf: KalmanFilter::new(Estimate::new(m.x0, m.p0).expect("P0")),
             process: (
                 DiscreteLinearSystem::new(m.phi).expect("Φ"),
                 DiscreteNoise::new(m.q).expect("Q"),
             ),
-            sensor: LinearMeasurement::new(m.h, m.r).expect("H, R"),
+            sensor,
             dt: m.dt,
             zs: m.measurements.clone(),
             i: 0,
         }
+    }
+}
+
+/// The states a selector `H` measures (each row a row of the identity), or `None`.
+pub(crate) fn selected_states<T: Real, const N: usize, const M: usize>(
+    h: &SMatrix<T, M, N>,
+) -> Option<[usize; M]> {
+    let mut states = [0; M];
+    for (j, state) in states.iter_mut().enumerate() {
+        let ones: Vec<usize> = (0..N).filter(|&k| h[(j, k)] == T::one()).collect();
+        let zeros = (0..N).filter(|&k| h[(j, k)] == T::zero()).count();
+        if ones.len() != 1 || zeros != N - 1 {
+            return None;
+        }
+        *state = ones[0];
+    }
+    Some(states)
+}
+
+/// estim with the same model, its `H` declared a selector
+/// ([`LinearMeasurement::selecting`]): the structure a user declares, against the dense
+/// peers.
+pub(crate) struct EstimSelectorSubject<T: Real, const N: usize, const M: usize>(
+    EstimSubject<T, N, M>,
+);
+
+impl<T: Real, const N: usize, const M: usize> EstimSelectorSubject<T, N, M> {
+    /// `None` when the model's `H` is not a selector.
+    pub(crate) fn new(m: &Model<T, N, M>) -> Option<Self> {
+        let states = selected_states(&m.h)?;
+        let sensor = LinearMeasurement::selecting(states, m.r).expect("selector, R");
+        Some(Self(EstimSubject::with_sensor(m, sensor)))
+    }
+}
+
+impl<T: Real, const N: usize, const M: usize> Subject<T, M> for EstimSelectorSubject<T, N, M> {
+    const NAME: &'static str = "estim-selector";
+    #[inline(always)]
+    fn predict(&mut self) {
+        self.0.predict();
+    }
+    #[inline(always)]
+    fn update(&mut self) {
+        self.0.update();
     }
 }
 
@@ -329,6 +380,9 @@ fn bench_case<T, const N: usize, const M: usize>(
     for op in Op::ALL {
         let mut group = c.benchmark_group(format!("kalman/{}/{ty}", op.name()));
         bench_subject(&mut group, &param, op, EstimSubject::new(model));
+        if let Some(subject) = EstimSelectorSubject::new(model) {
+            bench_subject(&mut group, &param, op, subject);
+        }
         bench_subject(&mut group, &param, op, BaselineSubject::new(model));
         bench_subject(&mut group, &param, op, AdsSubject::new(model));
         bench_subject(&mut group, &param, op, MulticalcSubject::new(model));

@@ -531,4 +531,22 @@ where
             self.method.discretize(&self.system, &self.noise, x, step)
         }
     }
+
+    /// Lends the stored $\Phi$ and $Q_d$ when `step.dt` equals [`dt`](Discretized::dt).
+    #[inline]
+    fn with_discrete_step<R>(
+        &self,
+        x: &SVector<T, N>,
+        step: Step<T>,
+        apply: impl FnOnce(&SVector<T, N>, &SMatrix<T, N, N>, &SMatrix<T, N, N>) -> R,
+    ) -> Result<R, Error> {
+        if step.dt == self.dt {
+            let state = self.transition_matrix * x;
+            ensure_finite_result(&state, Quantity::State)?;
+            Ok(apply(&state, &self.transition_matrix, &self.process_noise))
+        } else {
+            let d = self.method.discretize(&self.system, &self.noise, x, step)?;
+            Ok(apply(&d.state, &d.transition_matrix, &d.process_noise))
+        }
+    }
 }

@@ -1,8 +1,8 @@
 //! The Kalman filter of SPEC.md §3.
 
 use crate::linalg::{
-    Ldlt, ensure_finite, ensure_finite_result, mirror_lower, mirror_upper, product_columns,
-    product_columns_checked, product_columns_pair,
+    Ldlt, ensure_finite, entry_sum, first_non_finite, is_finite, mirror_lower, mirror_upper,
+    product_columns, product_columns_checked,
 };
 use crate::{DiscreteStep, Error, Estimate, MeasurementModel, ProcessModel, Quantity, Real, Step};
 use nalgebra::{SMatrix, SVector};
@@ -76,7 +76,7 @@ pub fn update_gaussian<T: Real, const N: usize, const M: usize>(
 ) -> Result<Posterior<T, N, M>, Error> {
     let mut state = *x;
     let mut covariance = *p;
-    let (gain, innovation) = update_in_place(&mut state, &mut covariance, residual, h, r)?;
+    let (gain, innovation) = update_in_place(&mut state, &mut covariance, residual, h, None, r)?;
     Ok(Posterior {
         state,
         covariance,
@@ -95,42 +95,62 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
     p: &mut SMatrix<T, N, N>,
     residual: &SVector<T, M>,
     h: &SMatrix<T, M, N>,
+    selected: Option<&[usize; M]>,
     r: &SMatrix<T, M, M>,
 ) -> Result<(SMatrix<T, N, M>, Innovation<T, M>), Error> {
     let half = T::lit(0.5);
-    // U = P Hᵀ (P symmetric).
     let mut u = SMatrix::<T, N, M>::zeros();
-    product_columns::<T, N, N, M>(p, |l, k| h[(k, l)], false, |i, k, v| u[(i, k)] = v);
-    // S = H U + R, lower triangle, mirrored.
     let mut s = SMatrix::<T, M, M>::zeros();
-    product_columns::<T, M, N, M>(
-        h,
-        |l, j| u[(l, j)],
-        true,
-        |i, j, v| {
-            if i >= j {
-                s[(i, j)] = v + r[(i, j)];
+    let floor = match selected {
+        Some(states) => {
+            // H selects states: U = P Hᵀ is columns of P and S = H U + R entries of U,
+            // gathered, not multiplied. S is then formed with one rounding per entry, so
+            // the pivots need no floor beyond the factorization's own ε test.
+            if states.iter().any(|&k| k >= N) {
+                return Err(selector_refusal(states));
             }
-        },
-    );
+            for (j, &c) in states.iter().enumerate() {
+                for i in 0..N {
+                    u[(i, j)] = p[(i, c)];
+                }
+            }
+            for j in 0..M {
+                for i in j..M {
+                    s[(i, j)] = u[(states[i], j)] + r[(i, j)];
+                }
+            }
+            SVector::zeros()
+        }
+        None => {
+            // U = P Hᵀ (P symmetric).
+            product_columns::<T, N, N, M>(p, |l, k| h[(k, l)], false, |i, k, v| u[(i, k)] = v);
+            // S = H U + R, lower triangle.
+            product_columns::<T, M, N, M>(
+                h,
+                |l, j| u[(l, j)],
+                true,
+                |i, j, v| {
+                    if i >= j {
+                        s[(i, j)] = v + r[(i, j)];
+                    }
+                },
+            );
+            pivot_floor(h, p, r)
+        }
+    };
     mirror_lower(&mut s);
-    let factor = Ldlt::with_pivot_floor(&s, &pivot_floor(h, p, r), Quantity::InnovationCovariance)?;
+    let factor = Ldlt::factor(&s, &floor, Quantity::InnovationCovariance)?;
     // K = U S⁻¹.
     let k = factor.solve_right(&u);
     // By reference: a matrix operand by value is copied into the call.
     #[allow(clippy::op_ref)]
     let x_new = *x + &k * residual;
-    ensure_finite_result(&x_new, Quantity::State)?;
     let nis = factor.inverse_quadratic_form(residual);
-    if !nis.is_finite() {
-        return Err(Error::NonFiniteResult {
-            quantity: Quantity::InnovationCovariance,
-        });
-    }
     // V = ½ K S − U ;  W = V Kᵀ ;  P⁺ = P + (W + Wᵀ), computed for i ≥ j and written
     // transposed, into the upper triangle: the lower one still holds P (P is symmetric),
-    // so that P can be restored should an entry overflow. Each entry is checked as it is
-    // made, from a register. Then P⁺ is mirrored down.
+    // so that P can be restored should anything be non-finite. Each entry is checked as it
+    // is made, from a register, together with x̂⁺ and the NIS: one branch. Then P⁺ is
+    // mirrored down.
     let mut v = -u;
     product_columns::<T, N, M, M>(
         &k,
@@ -141,29 +161,38 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
         },
     );
     let diagonal = p.diagonal();
-    let check = product_columns_pair::<T, N, M, N>(
+    product_columns::<T, N, M, N>(
         &v,
         |c, j| k[(j, c)],
+        true,
+        |i, j, w| {
+            if i >= j {
+                p[(i, j)] += w;
+            }
+        },
+    );
+    let check = product_columns_checked::<T, N, M, N>(
         &k,
         |c, j| v[(j, c)],
         true,
-        |i, j, w_ij, w_ji| {
+        |i, j, w| {
             if i >= j {
-                let entry = p[(i, j)] + (w_ij + w_ji);
-                p[(j, i)] = entry;
+                let entry = p[(i, j)] + w;
+                p[(i, j)] = entry;
                 entry
             } else {
                 T::zero()
             }
         },
     );
-    if check != T::zero() {
-        restore_from_lower(p, &diagonal);
-        return Err(Error::NonFiniteResult {
-            quantity: Quantity::Covariance,
-        });
+    if !is_finite(check + entry_sum(&x_new) + nis) {
+        // The guard overflowed or something is not finite: look entry by entry.
+        if let Some(quantity) = refusal(&x_new, nis, p) {
+            restore_from_lower_written(p, &diagonal);
+            return Err(Error::NonFiniteResult { quantity });
+        }
     }
-    mirror_upper(p);
+    mirror_lower(p);
     *x = x_new;
     Ok((
         k,
@@ -175,48 +204,110 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
     ))
 }
 
-/// $P^- = \Phi P \Phi^\mathsf{T} + Q_d$ for a symmetric $P$, in place: the product
-/// $A = \Phi P$ in full, then only the triangle $i \ge j$ of
-/// $A \Phi^\mathsf{T} + Q_d$ ($Q_d$ is symmetric: its lower triangle is read), checked entry
-/// by entry as it is made and mirrored up — exactly symmetric, at about three quarters of
-/// the cost of the two full products. On overflow `p` is restored from the copy of $P$
-/// that $A$ was computed from, and `false` returned.
+/// $P^- = \Phi P \Phi^\mathsf{T} + Q_d$ for a symmetric $P$, in place, with the check of
+/// the propagated mean $f(\hat x)$ (`state`): the product $A = \Phi P$ in full, then only
+/// the triangle $i \ge j$ of $A \Phi^\mathsf{T} + Q_d$ ($Q_d$ is symmetric: its lower
+/// triangle is read), checked entry by entry as it is made and mirrored up — exactly
+/// symmetric, at about three quarters of the cost of the two full products.
+///
+/// Only the lower triangle of `p` is overwritten before the check, so on a non-finite
+/// entry (or a non-finite `state`) $P$ is restored from its untouched upper triangle and
+/// its saved diagonal, and the error returned: no copy of $P$ is made.
 #[inline(always)]
 fn propagate_covariance<T: Real, const N: usize>(
+    state: &SVector<T, N>,
     phi: &SMatrix<T, N, N>,
     p: &mut SMatrix<T, N, N>,
     q: &SMatrix<T, N, N>,
-) -> bool {
-    let prior = *p;
+) -> Result<(), Error> {
+    // For a small P a copy (registers); for a large one only its diagonal.
+    let prior = if N <= SMALL { *p } else { SMatrix::zeros() };
+    let diagonal = p.diagonal();
     #[allow(clippy::op_ref)] // by reference: no copy of P into the call
-    let a = phi * &prior;
-    let check = product_columns_checked::<T, N, N, N>(
+    let a = phi * &*p;
+    product_columns::<T, N, N, N>(
         &a,
         |k, j| phi[(j, k)],
         true,
         |i, j, v| {
             if i >= j {
-                let entry = v + q[(i, j)];
-                p[(i, j)] = entry;
-                entry
-            } else {
-                T::zero()
+                p[(i, j)] = v + q[(i, j)];
             }
         },
     );
-    if check != T::zero() {
-        *p = prior;
-        return false;
+    // The guard: the sum of every entry of `p` and of the state, finite unless something
+    // is not (or the sum overflowed; then the entries are looked at one by one, off the
+    // hot path), summed after the products so that it adds no work inside them.
+    if N <= SMALL {
+        // A small P is copied (in registers) so that it can be mirrored before the check:
+        // the stores of the whole matrix then go out together.
+        mirror_lower(p);
+        if !is_finite(entry_sum(p) + entry_sum(state)) {
+            if let Some(quantity) = refusal(state, T::zero(), p) {
+                *p = prior;
+                return Err(Error::NonFiniteResult { quantity });
+            }
+        }
+    } else {
+        // A large one is restored from its untouched upper triangle and the diagonal.
+        if !is_finite(entry_sum(p) + entry_sum(state)) {
+            if let Some(quantity) = refusal(state, T::zero(), p) {
+                restore_from_lower_written(p, &diagonal);
+                return Err(Error::NonFiniteResult { quantity });
+            }
+        }
+        mirror_lower(p);
     }
-    mirror_lower(p);
-    true
+    Ok(())
 }
 
-/// Undoes a transposed in-place write: the symmetric matrix whose strictly lower triangle
-/// `p` still holds and whose diagonal is `diagonal`.
+/// The error for a selector naming a state that does not exist (a user's
+/// [`MeasurementModel::selected_states`]; [`LinearMeasurement`](crate::LinearMeasurement)
+/// validates its own).
 #[cold]
-fn restore_from_lower<T: Real, const N: usize>(p: &mut SMatrix<T, N, N>, diagonal: &SVector<T, N>) {
-    mirror_lower(p);
+#[inline(never)]
+fn selector_refusal<const M: usize>(states: &[usize; M]) -> Error {
+    let bad = states.iter().copied().max().unwrap_or(0);
+    Error::InvalidParameter {
+        name: "selected state",
+        value: bad as f64,
+        requirement: "an index below the state dimension N",
+    }
+}
+
+/// The state dimensions up to which a predict keeps a copy of $P$ (a few registers) so that
+/// it may mirror $P^-$ before checking it.
+const SMALL: usize = 4;
+
+/// What is not finite after a predict or an update, if anything: the state, the NIS (zero
+/// for a predict), or an entry of the lower triangle of the new covariance written into
+/// `p`.
+#[cold]
+#[inline(never)]
+fn refusal<T: Real, const N: usize>(
+    state: &SVector<T, N>,
+    nis: T,
+    p: &SMatrix<T, N, N>,
+) -> Option<Quantity> {
+    if first_non_finite(state).is_some() {
+        return Some(Quantity::State);
+    }
+    if !nis.is_finite() {
+        return Some(Quantity::InnovationCovariance);
+    }
+    let lower_finite = (0..N).all(|j| (j..N).all(|i| p[(i, j)].is_finite()));
+    (!lower_finite).then_some(Quantity::Covariance)
+}
+
+/// Undoes a write of the lower triangle: the symmetric matrix whose strictly upper
+/// triangle `p` still holds and whose diagonal is `diagonal`.
+#[cold]
+#[inline(never)]
+fn restore_from_lower_written<T: Real, const N: usize>(
+    p: &mut SMatrix<T, N, N>,
+    diagonal: &SVector<T, N>,
+) {
+    mirror_upper(p);
     for i in 0..N {
         p[(i, i)] = diagonal[i];
     }
@@ -235,13 +326,11 @@ fn pivot_floor<T: Real, const N: usize, const M: usize>(
 ) -> SVector<T, M> {
     let n = T::lit(N as f64);
     let scale = n * T::default_epsilon();
-    SVector::from_fn(|j, _| {
-        let mut s = T::zero();
-        for k in 0..N {
-            s += h[(j, k)] * h[(j, k)] * p[(k, k)];
-        }
-        scale * (n * s + r[(j, j)].abs())
-    })
+    // (H ∘ H) diag(P) by the product kernel: the sums over k run in vector lanes.
+    let h2 = h.component_mul(h);
+    let mut s = SVector::<T, M>::zeros();
+    product_columns::<T, M, N, 1>(&h2, |k, _| p[(k, k)], false, |j, _, v| s[j] = v);
+    SVector::from_fn(|j, _| scale * (n * s[j] + r[(j, j)].abs()))
 }
 
 /// The Kalman filter of SPEC.md §3, with the Joseph-form covariance update.
@@ -331,7 +420,8 @@ impl<T: Real, const N: usize> KalmanFilter<T, N> {
     /// Projects ahead over `dt` (SPEC.md §3 step 4):
     /// $\hat x^- = f(\hat x^+)$, $P^- = \Phi P^+ \Phi^\mathsf{T} + Q_d$, exactly symmetric:
     /// one triangle is computed and mirrored (reading the lower triangle of the symmetric
-    /// $Q_d$).
+    /// $Q_d$). The model lends $\Phi$ and $Q_d$ through
+    /// [`ProcessModel::with_discrete_step`], so a model that stores them is not copied.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for a negative or non-finite `dt`; any error of the
@@ -343,7 +433,15 @@ impl<T: Real, const N: usize> KalmanFilter<T, N> {
         process: &P,
         dt: T,
     ) -> Result<(), Error> {
-        self.advance(process, dt).map(|_| ())
+        let step = Step::new(self.time, dt)?;
+        let estimate = &mut self.estimate;
+        let covariance = &mut estimate.covariance;
+        let state = process.with_discrete_step(&estimate.state, step, |state, phi, q| {
+            propagate_covariance(state, phi, covariance, q).map(|()| *state)
+        })??;
+        estimate.state = state;
+        self.time += dt;
+        Ok(())
     }
 
     /// As [`predict`](Self::predict), returning the [`DiscreteStep`] it applied
@@ -357,37 +455,17 @@ impl<T: Real, const N: usize> KalmanFilter<T, N> {
         process: &P,
         dt: T,
     ) -> Result<DiscreteStep<T, N>, Error> {
-        self.advance(process, dt)
-    }
-
-    /// The body of [`predict`](Self::predict) and [`predict_step`](Self::predict_step),
-    /// always inlined: a caller that drops the [`DiscreteStep`] copies no matrix.
-    #[inline(always)]
-    fn advance<P: ProcessModel<T, N> + ?Sized>(
-        &mut self,
-        process: &P,
-        dt: T,
-    ) -> Result<DiscreteStep<T, N>, Error> {
         let step = Step::new(self.time, dt)?;
-        // Borrowed in place rather than moved out of the `Result`: no copy of Φ and Q_d.
-        let stepped = process.discrete_step(&self.estimate.state, step);
-        let d = match &stepped {
-            Ok(d) => d,
-            Err(e) => return Err(*e),
-        };
-        ensure_finite_result(&d.state, Quantity::State)?;
-        if !propagate_covariance(
+        let d = process.discrete_step(&self.estimate.state, step)?;
+        propagate_covariance(
+            &d.state,
             &d.transition_matrix,
             &mut self.estimate.covariance,
             &d.process_noise,
-        ) {
-            return Err(Error::NonFiniteResult {
-                quantity: Quantity::Covariance,
-            });
-        }
+        )?;
         self.estimate.state = d.state;
         self.time += dt;
-        Ok(*d)
+        Ok(d)
     }
 
     /// The innovation of measurement `z` against the current estimate, without updating:
@@ -439,13 +517,29 @@ impl<T: Real, const N: usize> KalmanFilter<T, N> {
         let predicted = model.measurement(x);
         ensure_finite(&predicted, Quantity::PredictedMeasurement)?;
         let residual = model.residual(z, &predicted);
-        let (h, r) = (model.jacobian(x), model.noise_covariance());
+        // H and R lent where the model stores them, computed otherwise.
+        let (h_computed, r_computed);
+        let h = match model.constant_jacobian() {
+            Some(h) => h,
+            None => {
+                h_computed = model.jacobian(x);
+                &h_computed
+            }
+        };
+        let r = match model.constant_noise_covariance() {
+            Some(r) => r,
+            None => {
+                r_computed = model.noise_covariance();
+                &r_computed
+            }
+        };
         update_in_place(
             &mut self.estimate.state,
             &mut self.estimate.covariance,
             &residual,
-            &h,
-            &r,
+            h,
+            model.selected_states(),
+            r,
         )
         .map(|(_, innovation)| innovation)
     }
@@ -469,13 +563,22 @@ impl<T: Real, const N: usize> KalmanFilter<T, N> {
         let predicted = model.measurement(x);
         ensure_finite(&predicted, Quantity::PredictedMeasurement)?;
         let residual = model.residual(z, &predicted);
-        update_gaussian(
-            x,
-            &self.estimate.covariance,
+        let mut state = *x;
+        let mut covariance = self.estimate.covariance;
+        let (gain, innovation) = update_in_place(
+            &mut state,
+            &mut covariance,
             &residual,
             &model.jacobian(x),
+            model.selected_states(),
             &model.noise_covariance(),
-        )
+        )?;
+        Ok(Posterior {
+            state,
+            covariance,
+            gain,
+            innovation,
+        })
     }
 }
 

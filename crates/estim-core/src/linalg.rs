@@ -41,10 +41,46 @@ pub fn ensure_finite_result<T: Real, const R: usize, const C: usize>(
     a: &SMatrix<T, R, C>,
     quantity: Quantity,
 ) -> Result<(), Error> {
-    // NaN and ±∞ times zero are NaN, a finite value times zero is ±0: the sum is zero
-    // exactly when every entry is finite. Summing is cheaper than R·C branches; eight
-    // independent partial sums keep the loop free of a serial chain of additions, so it
-    // vectorizes.
+    if finiteness(a) == T::zero() {
+        Ok(())
+    } else {
+        Err(Error::NonFiniteResult { quantity })
+    }
+}
+
+/// $\sum_{ij} a_{ij}$ in eight lanes added pairwise: the guard of
+/// [`product_columns_checked`] for a vector or matrix (finite when every entry is finite
+/// and the sum does not overflow, never finite otherwise).
+#[inline(always)]
+pub(crate) fn entry_sum<T: Real, const R: usize, const C: usize>(a: &SMatrix<T, R, C>) -> T {
+    const LANES: usize = 8;
+    let (chunks, rest) = a.as_slice().as_chunks::<LANES>();
+    let mut acc = [T::zero(); LANES];
+    for chunk in chunks {
+        for (sum, v) in acc.iter_mut().zip(chunk) {
+            *sum += *v;
+        }
+    }
+    for (sum, v) in acc.iter_mut().zip(rest) {
+        *sum += *v;
+    }
+    tree_sum8(&acc)
+}
+
+/// `true` when `v` is finite: $v - v = 0$ exactly then (NaN and ±∞ give NaN). One
+/// subtraction and one comparison.
+#[inline(always)]
+pub(crate) fn is_finite<T: Real>(v: T) -> bool {
+    v - v == T::zero()
+}
+
+/// $\sum_{ij} 0 \cdot a_{ij}$: zero exactly when every entry of `a` is finite (NaN and ±∞
+/// times zero are NaN, a finite value times zero is ±0), NaN otherwise. Summing is cheaper
+/// than `R·C` branches, and sums of several results can be tested with one branch; eight
+/// independent partial sums keep the loop free of a serial chain of additions, so it
+/// vectorizes.
+#[inline(always)]
+pub(crate) fn finiteness<T: Real, const R: usize, const C: usize>(a: &SMatrix<T, R, C>) -> T {
     const LANES: usize = 8;
     let (chunks, rest) = a.as_slice().as_chunks::<LANES>();
     let mut acc = [T::zero(); LANES];
@@ -56,11 +92,15 @@ pub fn ensure_finite_result<T: Real, const R: usize, const C: usize>(
     for (sum, v) in acc.iter_mut().zip(rest) {
         *sum += *v * T::zero();
     }
-    if acc.iter().fold(T::zero(), |total, sum| total + *sum) == T::zero() {
-        Ok(())
-    } else {
-        Err(Error::NonFiniteResult { quantity })
-    }
+    tree_sum8(&acc)
+}
+
+/// $\sum_i a_i$ of eight terms added pairwise (a balanced tree): three dependent
+/// additions instead of eight, so that a check summed last adds little latency to the
+/// filter step it guards.
+#[inline(always)]
+pub(crate) fn tree_sum8<T: Real>(a: &[T; 8]) -> T {
+    ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
 }
 
 /// The exact symmetric part $\tfrac12 (A + A^\mathsf{T})$.
@@ -83,9 +123,11 @@ pub fn symmetrize<T: Real, const N: usize>(a: &SMatrix<T, N, N>) -> SMatrix<T, N
 /// Copies the lower triangle of `a` onto its upper one, making `a` exactly symmetric.
 #[inline]
 pub(crate) fn mirror_lower<T: Real, const N: usize>(a: &mut SMatrix<T, N, N>) {
-    for c in 0..N {
-        for r in (c + 1)..N {
-            a[(c, r)] = a[(r, c)];
+    // Column by column of the destination (contiguous in memory), so that the copies can
+    // be stored in pairs and a later load of a column finds whole stores to forward from.
+    for j in 1..N {
+        for i in 0..j {
+            a[(i, j)] = a[(j, i)];
         }
     }
 }
@@ -125,68 +167,47 @@ pub(crate) fn product_columns<T: Real, const R: usize, const K: usize, const C: 
     lower: bool,
     mut out: impl FnMut(usize, usize, T),
 ) {
-    columns::<T, R, K, C, false, false>(a, &b, a, &b, lower, |i, j, s, _| {
+    columns::<T, R, K, C, false>(a, &b, lower, |i, j, s| {
         out(i, j, s);
         T::zero()
     });
 }
 
 /// [`product_columns`] whose `out` returns the value it stored (or zero for a skipped
-/// entry): the result is zero exactly when every returned value is finite. The check is
-/// summed in one register per row of the block, next to the sums, so it adds no chain of
-/// dependent additions and no re-reading of the stored result.
+/// entry), and which returns the sum of those values: a guard, finite when every value is
+/// finite and the sum does not overflow, never finite when a value is not (NaN and ±∞
+/// propagate through additions). A caller that finds the guard non-finite checks the
+/// stored values one by one ([`first_non_finite`]) to tell the two cases apart, off the hot
+/// path. The guard is summed in one register per row of the block, next to the sums: one
+/// addition per entry, no chain of dependent additions and no re-reading of the result.
 #[inline(always)]
 pub(crate) fn product_columns_checked<T: Real, const R: usize, const K: usize, const C: usize>(
     a: &SMatrix<T, R, K>,
     b: impl Fn(usize, usize) -> T,
     lower: bool,
-    mut out: impl FnMut(usize, usize, T) -> T,
+    out: impl FnMut(usize, usize, T) -> T,
 ) -> T {
-    columns::<T, R, K, C, false, true>(a, &b, a, &b, lower, |i, j, s, _| out(i, j, s))
+    columns::<T, R, K, C, true>(a, &b, lower, out)
 }
 
-/// Two products at once, checked as [`product_columns_checked`]:
-/// $s_{ij} = \sum_k a_{ik}\, b(k, j)$ and $t_{ij} = \sum_k c_{ik}\, d(k, j)$, handed to
-/// `out(i, j, s_ij, t_ij)`.
+/// The kernel behind [`product_columns`] and [`product_columns_checked`] (`CHECK`: sum the
+/// guard).
 #[inline(always)]
-pub(crate) fn product_columns_pair<T: Real, const R: usize, const K: usize, const C: usize>(
-    a: &SMatrix<T, R, K>,
-    b: impl Fn(usize, usize) -> T,
-    c: &SMatrix<T, R, K>,
-    d: impl Fn(usize, usize) -> T,
-    lower: bool,
-    out: impl FnMut(usize, usize, T, T) -> T,
-) -> T {
-    columns::<T, R, K, C, true, true>(a, &b, c, &d, lower, out)
-}
-
-/// The kernel behind [`product_columns`], [`product_columns_checked`] and
-/// [`product_columns_pair`] (`PAIR`: also the second product; `CHECK`: sum the check).
-#[inline(always)]
-fn columns<
-    T: Real,
-    const R: usize,
-    const K: usize,
-    const C: usize,
-    const PAIR: bool,
-    const CHECK: bool,
->(
+fn columns<T: Real, const R: usize, const K: usize, const C: usize, const CHECK: bool>(
     a: &SMatrix<T, R, K>,
     b: &impl Fn(usize, usize) -> T,
-    c: &SMatrix<T, R, K>,
-    d: &impl Fn(usize, usize) -> T,
     lower: bool,
-    mut out: impl FnMut(usize, usize, T, T) -> T,
+    mut out: impl FnMut(usize, usize, T) -> T,
 ) -> T {
     let block = block_rows::<T>();
     let full = R / block;
     let rem = R % block;
     let mut check = [T::zero(); MAX_BLOCK];
-    let mut emit = |r0: usize, rows: usize, j: usize, s: &[T; MAX_BLOCK], t: &[T; MAX_BLOCK]| {
+    let mut emit = |r0: usize, rows: usize, j: usize, s: &[T; MAX_BLOCK]| {
         for l in 0..rows {
-            let v = out(r0 + l, j, s[l], t[l]);
+            let v = out(r0 + l, j, s[l]);
             if CHECK {
-                check[l] += v * T::zero();
+                check[l] += v;
             }
         }
     };
@@ -194,46 +215,53 @@ fn columns<
         let mut b0 = if lower { j / block } else { 0 };
         while b0 < full {
             let r0 = b0 * block;
-            let (s, t) = block_sums::<T, R, K, PAIR>(a, b, c, d, j, r0, block);
-            emit(r0, block, j, &s, &t);
+            emit(r0, block, j, &block_sums::<T, R, K>(a, b, j, r0, block));
             b0 += 1;
         }
         if rem > 0 {
             let r0 = full * block;
-            let (s, t) = block_sums::<T, R, K, PAIR>(a, b, c, d, j, r0, rem);
-            emit(r0, rem, j, &s, &t);
+            emit(r0, rem, j, &block_sums::<T, R, K>(a, b, j, r0, rem));
         }
     }
-    check.iter().fold(T::zero(), |total, v| total + *v)
+    // Only the lanes of a block hold checks (`block` is a constant where this is inlined).
+    if block >= MAX_BLOCK {
+        tree_sum8(&check)
+    } else if block >= 4 {
+        (check[0] + check[1]) + (check[2] + check[3])
+    } else if block >= 2 {
+        check[0] + check[1]
+    } else {
+        check[0]
+    }
 }
 
 /// The sums of one block of `rows` rows from `r0` of column `j` (`rows` is a constant
 /// where this is inlined, so the sums stay in registers).
 #[inline(always)]
-fn block_sums<T: Real, const R: usize, const K: usize, const PAIR: bool>(
+fn block_sums<T: Real, const R: usize, const K: usize>(
     a: &SMatrix<T, R, K>,
     b: &impl Fn(usize, usize) -> T,
-    c: &SMatrix<T, R, K>,
-    d: &impl Fn(usize, usize) -> T,
     j: usize,
     r0: usize,
     rows: usize,
-) -> ([T; MAX_BLOCK], [T; MAX_BLOCK]) {
+) -> [T; MAX_BLOCK] {
     let mut s = [T::zero(); MAX_BLOCK];
-    let mut t = [T::zero(); MAX_BLOCK];
-    for k in 0..K {
+    if K == 0 {
+        return s;
+    }
+    // The sums start from the first products rather than from zero: `0 + x` is not `x`
+    // to the compiler (it differs for x = −0), so an addition per sum is saved.
+    let f = b(0, j);
+    for l in 0..rows {
+        s[l] = a[(r0 + l, 0)] * f;
+    }
+    for k in 1..K {
         let f = b(k, j);
         for l in 0..rows {
             s[l] += a[(r0 + l, k)] * f;
         }
-        if PAIR {
-            let g = d(k, j);
-            for l in 0..rows {
-                t[l] += c[(r0 + l, k)] * g;
-            }
-        }
     }
-    (s, t)
+    s
 }
 
 /// Checks symmetry to a relative tolerance:
@@ -303,7 +331,19 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
     ///
     /// # Errors
     /// [`Error::NotPositiveDefinite`] naming the first failing pivot.
+    #[inline]
     pub fn with_pivot_floor(
+        a: &SMatrix<T, M, M>,
+        floor: &SVector<T, M>,
+        quantity: Quantity,
+    ) -> Result<Self, Error> {
+        Self::factor(a, floor, quantity)
+    }
+
+    /// The body of [`with_pivot_floor`](Self::with_pivot_floor), always inlined into the
+    /// filters' update (`M` is small there and the call would cost more than the work).
+    #[inline(always)]
+    pub(crate) fn factor(
         a: &SMatrix<T, M, M>,
         floor: &SVector<T, M>,
         quantity: Quantity,
@@ -318,12 +358,10 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
                 let ljk = p[(j, k)];
                 dj -= ljk * ljk * p[(k, k)];
             }
-            if !dj.is_finite() || dj <= eps * a[(j, j)] || dj <= floor[j] {
-                return Err(Error::NotPositiveDefinite {
-                    quantity,
-                    pivot: j,
-                    value: dj.to_f64(),
-                });
+            // Refuses NaN (every comparison false), ±∞ (`dj - dj` is NaN) and pivots at
+            // or below ε·a_jj or the floor.
+            if !(dj > eps * a[(j, j)] && dj > floor[j] && is_finite(dj)) {
+                return Err(Self::refusal(quantity, j, dj));
             }
             p[(j, j)] = dj;
             let inv = T::one() / dj;
@@ -337,6 +375,17 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
             }
         }
         Ok(Ldlt { packed: p, inv_d })
+    }
+
+    /// The error of a refused pivot, off the hot path.
+    #[cold]
+    #[inline(never)]
+    fn refusal(quantity: Quantity, pivot: usize, value: T) -> Error {
+        Error::NotPositiveDefinite {
+            quantity,
+            pivot,
+            value: value.to_f64(),
+        }
     }
 
     /// The diagonal $D$.
@@ -578,8 +627,6 @@ mod tests {
         use nalgebra::SMatrix;
         let a = SMatrix::<f64, 7, 5>::from_fn(|i, j| (i as f64 + 1.0) * 0.3 - j as f64 * 0.7);
         let b = SMatrix::<f64, 5, 6>::from_fn(|i, j| (i * j) as f64 * 0.1 - 0.4);
-        let c = SMatrix::<f64, 7, 5>::from_fn(|i, j| (i + 2 * j) as f64 * 0.05);
-        let d = SMatrix::<f64, 5, 6>::from_fn(|i, j| j as f64 - i as f64 * 0.2);
         let full = a * b;
         let mut got = SMatrix::<f64, 7, 6>::from_element(f64::NAN);
         product_columns::<f64, 7, 5, 6>(&a, |k, j| b[(k, j)], false, |i, j, v| got[(i, j)] = v);
@@ -592,20 +639,6 @@ mod tests {
                 assert!((lower[(i, j)] - full[(i, j)]).abs() < 1e-14);
             }
         }
-        let other = c * d;
-        let mut pair = SMatrix::<f64, 7, 6>::zeros();
-        product_columns_pair::<f64, 7, 5, 6>(
-            &a,
-            |k, j| b[(k, j)],
-            &c,
-            |k, j| d[(k, j)],
-            false,
-            |i, j, s, t| {
-                pair[(i, j)] = s - 2.0 * t;
-                pair[(i, j)]
-            },
-        );
-        assert!((pair - (full - other * 2.0)).abs().max() < 1e-13);
         let mut sink = SMatrix::<f64, 7, 6>::zeros();
         let finite = product_columns_checked::<f64, 7, 5, 6>(
             &a,
@@ -616,7 +649,7 @@ mod tests {
                 v
             },
         );
-        assert_eq!(finite, 0.0);
+        assert!(finite.is_finite());
         let blown = product_columns_checked::<f64, 7, 5, 6>(
             &a,
             |k, j| b[(k, j)],
@@ -625,7 +658,7 @@ mod tests {
                 if (i, j) == (6, 5) { f64::INFINITY } else { v }
             },
         );
-        assert!(blown.is_nan());
+        assert!(!blown.is_finite());
         // f32 blocks are eight rows.
         let a32 = a.map(|v| v as f32);
         let b32 = b.map(|v| v as f32);

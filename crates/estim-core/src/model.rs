@@ -51,22 +51,34 @@ impl<T: Real> Step<T> {
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming `dt` or `t`.
+    #[inline]
     pub fn new(t: T, dt: T) -> Result<Self, Error> {
+        // `v - v == 0` exactly when `v` is finite (NaN and ±∞ give NaN): one subtraction
+        // and one comparison each, on the path of every predict.
+        if dt - dt == T::zero() && dt >= T::zero() && t - t == T::zero() {
+            Ok(Step { t, dt })
+        } else {
+            Err(Self::refusal(t, dt))
+        }
+    }
+
+    /// The error of [`new`](Self::new), off the hot path.
+    #[cold]
+    #[inline(never)]
+    fn refusal(t: T, dt: T) -> Error {
         if !dt.is_finite() || dt < T::zero() {
-            return Err(Error::InvalidParameter {
+            Error::InvalidParameter {
                 name: "dt",
                 value: dt.to_f64(),
                 requirement: "finite and >= 0",
-            });
-        }
-        if !t.is_finite() {
-            return Err(Error::InvalidParameter {
+            }
+        } else {
+            Error::InvalidParameter {
                 name: "t",
                 value: t.to_f64(),
                 requirement: "finite",
-            });
+            }
         }
-        Ok(Step { t, dt })
     }
 }
 
@@ -96,6 +108,15 @@ pub trait SystemModel<T: Real, const N: usize> {
 
     /// $\partial f/\partial x$ at `x`: $\Phi$ (discrete) or $F$ (continuous).
     fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> SMatrix<T, N, N>;
+
+    /// The Jacobian of a linear time-invariant model ($\Phi$ or $F$), lent by reference so
+    /// that a filter reads it where it is stored instead of copying it every step; `None`
+    /// (the default) for any other model. When `Some(A)`, [`jacobian`](Self::jacobian)
+    /// must return `A` at every `x` and `step`.
+    #[inline]
+    fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
+        None
+    }
 }
 
 /// The process noise of an `N`-state system.
@@ -114,6 +135,14 @@ pub trait NoiseModel<T: Real, const N: usize> {
 
     /// $Q_d$ (discrete) or $G Q G^\mathsf{T}$ (continuous); symmetric positive semi-definite.
     fn covariance(&self, step: Step<T>) -> SMatrix<T, N, N>;
+
+    /// A covariance that does not depend on the step, lent by reference (see
+    /// [`SystemModel::constant_jacobian`]); `None` by default. When `Some(Q)`,
+    /// [`covariance`](Self::covariance) must return `Q` for every step.
+    #[inline]
+    fn constant_covariance(&self) -> Option<&SMatrix<T, N, N>> {
+        None
+    }
 }
 
 /// A measurement $z = h(x) + v$, $v \sim \mathcal N(0, R)$, of an `N`-state system with `M`
@@ -135,6 +164,32 @@ pub trait MeasurementModel<T: Real, const N: usize, const M: usize> {
 
     /// The measurement-noise covariance $R$ (symmetric positive semi-definite).
     fn noise_covariance(&self) -> SMatrix<T, M, M>;
+
+    /// The $H$ of a linear measurement, lent by reference so that an update reads it where
+    /// it is stored (see [`SystemModel::constant_jacobian`]); `None` by default. When
+    /// `Some(H)`, [`jacobian`](Self::jacobian) must return `H` at every `x`.
+    #[inline]
+    fn constant_jacobian(&self) -> Option<&SMatrix<T, M, N>> {
+        None
+    }
+
+    /// [`noise_covariance`](Self::noise_covariance) lent by reference when it is stored;
+    /// `None` by default. When `Some(R)`, `noise_covariance` must return `R`.
+    #[inline]
+    fn constant_noise_covariance(&self) -> Option<&SMatrix<T, M, M>> {
+        None
+    }
+
+    /// The states a *selector* measurement measures directly: `Some(states)` declares
+    /// that $H$ is the rows `states` of the identity ($z_j = x_{\text{states}[j]} + v_j$),
+    /// so that an update gathers $U = P H^\mathsf{T}$ (columns of $P$) and
+    /// $S = H U + R$ instead of multiplying by $H$ — the same numbers for fewer operations.
+    /// `None` (the default) for any other $H$. When `Some`, [`jacobian`](Self::jacobian)
+    /// must return that $H$ at every `x`.
+    #[inline]
+    fn selected_states(&self) -> Option<&[usize; M]> {
+        None
+    }
 
     /// The residual $\nu = z - h(x)$. Override for measurements on a manifold (an angle
     /// wrapped to $(-\pi, \pi]$, for instance).
@@ -172,6 +227,27 @@ pub trait ProcessModel<T: Real, const N: usize> {
     /// # Errors
     /// Whatever the model refuses (a discretizer that cannot handle `step.dt`, say).
     fn discrete_step(&self, x: &SVector<T, N>, step: Step<T>) -> Result<DiscreteStep<T, N>, Error>;
+
+    /// Hands the step's $f(\hat x)$, $\Phi$ and $Q_d$ to `apply` by reference and returns
+    /// its result: what [`KalmanFilter::predict`](crate::KalmanFilter::predict) calls.
+    ///
+    /// The default is [`discrete_step`](Self::discrete_step) followed by `apply`. Models
+    /// that hold $\Phi$ and $Q_d$ (a discrete pair, [`Discretized`](crate::Discretized))
+    /// override it to lend their own matrices, so that a predict copies no $N \times N$
+    /// matrix; an override must hand over exactly what `discrete_step` returns.
+    ///
+    /// # Errors
+    /// As [`discrete_step`](Self::discrete_step).
+    #[inline]
+    fn with_discrete_step<R>(
+        &self,
+        x: &SVector<T, N>,
+        step: Step<T>,
+        apply: impl FnOnce(&SVector<T, N>, &SMatrix<T, N, N>, &SMatrix<T, N, N>) -> R,
+    ) -> Result<R, Error> {
+        let d = self.discrete_step(x, step)?;
+        Ok(apply(&d.state, &d.transition_matrix, &d.process_noise))
+    }
 }
 
 impl<T: Real, const N: usize, S, Q> ProcessModel<T, N> for (S, Q)
@@ -187,12 +263,40 @@ where
             process_noise: self.1.covariance(step),
         })
     }
+
+    #[inline]
+    fn with_discrete_step<R>(
+        &self,
+        x: &SVector<T, N>,
+        step: Step<T>,
+        apply: impl FnOnce(&SVector<T, N>, &SMatrix<T, N, N>, &SMatrix<T, N, N>) -> R,
+    ) -> Result<R, Error> {
+        let state = self.0.dynamics(x, step);
+        Ok(
+            match (self.0.constant_jacobian(), self.1.constant_covariance()) {
+                (Some(phi), Some(q)) => apply(&state, phi, q),
+                (Some(phi), None) => apply(&state, phi, &self.1.covariance(step)),
+                (None, Some(q)) => apply(&state, &self.0.jacobian(x, step), q),
+                (None, None) => apply(&state, &self.0.jacobian(x, step), &self.1.covariance(step)),
+            },
+        )
+    }
 }
 
 impl<T: Real, const N: usize, P: ProcessModel<T, N> + ?Sized> ProcessModel<T, N> for &P {
     #[inline]
     fn discrete_step(&self, x: &SVector<T, N>, step: Step<T>) -> Result<DiscreteStep<T, N>, Error> {
         (**self).discrete_step(x, step)
+    }
+
+    #[inline]
+    fn with_discrete_step<R>(
+        &self,
+        x: &SVector<T, N>,
+        step: Step<T>,
+        apply: impl FnOnce(&SVector<T, N>, &SMatrix<T, N, N>, &SMatrix<T, N, N>) -> R,
+    ) -> Result<R, Error> {
+        (**self).with_discrete_step(x, step, apply)
     }
 }
 
@@ -206,6 +310,10 @@ impl<T: Real, const N: usize, S: SystemModel<T, N> + ?Sized> SystemModel<T, N> f
     fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> SMatrix<T, N, N> {
         (**self).jacobian(x, step)
     }
+    #[inline]
+    fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
+        (**self).constant_jacobian()
+    }
 }
 
 impl<T: Real, const N: usize, Q: NoiseModel<T, N> + ?Sized> NoiseModel<T, N> for &Q {
@@ -213,6 +321,10 @@ impl<T: Real, const N: usize, Q: NoiseModel<T, N> + ?Sized> NoiseModel<T, N> for
     #[inline]
     fn covariance(&self, step: Step<T>) -> SMatrix<T, N, N> {
         (**self).covariance(step)
+    }
+    #[inline]
+    fn constant_covariance(&self) -> Option<&SMatrix<T, N, N>> {
+        (**self).constant_covariance()
     }
 }
 
@@ -230,6 +342,18 @@ impl<T: Real, const N: usize, const M: usize, H: MeasurementModel<T, N, M> + ?Si
     #[inline]
     fn noise_covariance(&self) -> SMatrix<T, M, M> {
         (**self).noise_covariance()
+    }
+    #[inline]
+    fn constant_jacobian(&self) -> Option<&SMatrix<T, M, N>> {
+        (**self).constant_jacobian()
+    }
+    #[inline]
+    fn constant_noise_covariance(&self) -> Option<&SMatrix<T, M, M>> {
+        (**self).constant_noise_covariance()
+    }
+    #[inline]
+    fn selected_states(&self) -> Option<&[usize; M]> {
+        (**self).selected_states()
     }
     #[inline]
     fn residual(&self, z: &SVector<T, M>, predicted: &SVector<T, M>) -> SVector<T, M> {
@@ -271,6 +395,10 @@ impl<T: Real, const N: usize> SystemModel<T, N> for DiscreteLinearSystem<T, N> {
     fn jacobian(&self, _x: &SVector<T, N>, _step: Step<T>) -> SMatrix<T, N, N> {
         self.phi
     }
+    #[inline]
+    fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
+        Some(&self.phi)
+    }
 }
 
 /// A linear time-invariant continuous system $\dot x = F x$ (SPEC.md §1 eq. \[1\]); the noise
@@ -305,6 +433,10 @@ impl<T: Real, const N: usize> SystemModel<T, N> for ContinuousLinearSystem<T, N>
     #[inline]
     fn jacobian(&self, _x: &SVector<T, N>, _step: Step<T>) -> SMatrix<T, N, N> {
         self.f
+    }
+    #[inline]
+    fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
+        Some(&self.f)
     }
 }
 
@@ -341,6 +473,10 @@ impl<T: Real, const N: usize> NoiseModel<T, N> for DiscreteNoise<T, N> {
     #[inline]
     fn covariance(&self, _step: Step<T>) -> SMatrix<T, N, N> {
         self.q_d
+    }
+    #[inline]
+    fn constant_covariance(&self) -> Option<&SMatrix<T, N, N>> {
+        Some(&self.q_d)
     }
 }
 
@@ -406,6 +542,10 @@ impl<T: Real, const N: usize, const P: usize> NoiseModel<T, N> for ContinuousNoi
     fn covariance(&self, _step: Step<T>) -> SMatrix<T, N, N> {
         self.gqgt
     }
+    #[inline]
+    fn constant_covariance(&self) -> Option<&SMatrix<T, N, N>> {
+        Some(&self.gqgt)
+    }
 }
 
 /// A linear measurement $z = H x + v$, $v \sim \mathcal N(0, R)$ (SPEC.md §1 eq. \[5\], \[7\]).
@@ -413,6 +553,8 @@ impl<T: Real, const N: usize, const P: usize> NoiseModel<T, N> for ContinuousNoi
 pub struct LinearMeasurement<T: Real, const N: usize, const M: usize> {
     h: SMatrix<T, M, N>,
     r: SMatrix<T, M, M>,
+    /// The measured states when $H$ was declared a selector ([`LinearMeasurement::selecting`]).
+    selected: Option<[usize; M]>,
 }
 
 impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
@@ -433,7 +575,44 @@ impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
             T::default_epsilon().sqrt(),
             Quantity::MeasurementNoise,
         )?;
-        Ok(Self { h: matrix, r })
+        Ok(Self {
+            h: matrix,
+            r,
+            selected: None,
+        })
+    }
+
+    /// A measurement of the states `states` themselves, $z_j = x_{\text{states}[j]} + v_j$:
+    /// $H$ is the rows `states` of the identity (a position fix of a navigation filter, the
+    /// measured coordinates of a tracker). The filters use the structure
+    /// ([`MeasurementModel::selected_states`]): an update gathers $P H^\mathsf{T}$ and
+    /// $H P H^\mathsf{T}$ from $P$ instead of multiplying, and $h(\hat x)$ is a gather too;
+    /// the results equal those of [`new`](Self::new) with the same $H$ (the products only
+    /// add exact zeros), except that $S$, formed without cancellation, needs no rounding
+    /// floor on its pivots.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an index `≥ N`; as [`new`](Self::new) for $R$.
+    pub fn selecting(
+        states: [usize; M],
+        noise_covariance: SMatrix<T, M, M>,
+    ) -> Result<Self, Error> {
+        if let Some(&bad) = states.iter().find(|&&k| k >= N) {
+            return Err(Error::InvalidParameter {
+                name: "selected state",
+                value: bad as f64,
+                requirement: "an index below the state dimension N",
+            });
+        }
+        let matrix = SMatrix::from_fn(|j, k| if states[j] == k { T::one() } else { T::zero() });
+        let mut measurement = Self::new(matrix, noise_covariance)?;
+        measurement.selected = Some(states);
+        Ok(measurement)
+    }
+
+    /// The measured states when $H$ was declared a selector ([`selecting`](Self::selecting)).
+    pub fn selected(&self) -> Option<&[usize; M]> {
+        self.selected.as_ref()
     }
 
     /// $H$.
@@ -452,7 +631,11 @@ impl<T: Real, const N: usize, const M: usize> MeasurementModel<T, N, M>
 {
     #[inline]
     fn measurement(&self, x: &SVector<T, N>) -> SVector<T, M> {
-        self.h * x
+        match &self.selected {
+            // Indices validated below N at construction; `get` keeps the path panic-free.
+            Some(states) => SVector::from_fn(|j, _| x.get(states[j]).copied().unwrap_or(T::zero())),
+            None => self.h * x,
+        }
     }
     #[inline]
     fn jacobian(&self, _x: &SVector<T, N>) -> SMatrix<T, M, N> {
@@ -461,5 +644,17 @@ impl<T: Real, const N: usize, const M: usize> MeasurementModel<T, N, M>
     #[inline]
     fn noise_covariance(&self) -> SMatrix<T, M, M> {
         self.r
+    }
+    #[inline]
+    fn constant_jacobian(&self) -> Option<&SMatrix<T, M, N>> {
+        Some(&self.h)
+    }
+    #[inline]
+    fn constant_noise_covariance(&self) -> Option<&SMatrix<T, M, M>> {
+        Some(&self.r)
+    }
+    #[inline]
+    fn selected_states(&self) -> Option<&[usize; M]> {
+        self.selected.as_ref()
     }
 }
