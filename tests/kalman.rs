@@ -4,7 +4,7 @@
 use crate::common::*;
 use estim::nalgebra::{Matrix1, Matrix2, RowVector2, SMatrix, SVector, Vector1, Vector2};
 use estim::prelude::*;
-use estim::{Quantity, Step};
+use estim::{DiscreteStep, Quantity, Step};
 use proptest::prelude::*;
 
 // ---------------------------------------------------------------------------------------
@@ -549,4 +549,174 @@ proptest! {
     fn covariance_invariants_f32(s in scenario(1.0)) {
         check_invariants::<f32>(&s, 1e-4)?;
     }
+}
+
+/// A selector measurement (`LinearMeasurement::selecting`) gives the update of the same
+/// dense H: the dense products only add exact zeros, so x̂, P, the innovation and the NIS
+/// agree to rounding (1e-15 relative here) over a long run of predicts and updates, for
+/// one measured state and for several (in any order, with a repeat-free subset).
+#[test]
+fn selector_measurement_equals_the_dense_update() {
+    fn run<const N: usize, const M: usize>(states: [usize; M]) {
+        let phi = SMatrix::<f64, N, N>::from_fn(|i, j| {
+            if i == j {
+                1.0
+            } else if j == i + 1 {
+                0.1
+            } else {
+                0.0
+            }
+        });
+        let q =
+            SMatrix::<f64, N, N>::from_fn(|i, j| if i == j { 0.01 * (i + 1) as f64 } else { 0.0 });
+        let process = (
+            DiscreteLinearSystem::new(phi).unwrap(),
+            DiscreteNoise::new(q).unwrap(),
+        );
+        let r = SMatrix::<f64, M, M>::from_fn(|i, j| if i == j { 0.5 + i as f64 } else { 0.1 });
+        let selector = LinearMeasurement::<f64, N, M>::selecting(states, r).unwrap();
+        let dense = LinearMeasurement::new(*selector.matrix(), r).unwrap();
+        assert_eq!(selector.selected(), Some(&states));
+        assert_eq!(dense.selected(), None);
+        let p0 = SMatrix::<f64, N, N>::from_fn(|i, j| if i == j { 4.0 } else { 0.5 });
+        let mut a = KalmanFilter::new(Estimate::new(SVector::zeros(), p0).unwrap());
+        let mut b = a;
+        for k in 0..300 {
+            a.predict(&process, 0.1).unwrap();
+            b.predict(&process, 0.1).unwrap();
+            let z = SVector::<f64, M>::from_fn(|i, _| ((k * 7 + i) as f64 * 0.37).sin() * 3.0);
+            let ia = a.update(&selector, &z).unwrap();
+            let ib = b.update(&dense, &z).unwrap();
+            let scale = 1.0 + b.covariance().abs().max() + b.state().abs().max();
+            assert!(
+                (a.state() - b.state()).abs().max() <= 1e-15 * scale,
+                "x at {k}"
+            );
+            assert!(
+                (a.covariance() - b.covariance()).abs().max() <= 1e-15 * scale,
+                "P at {k}"
+            );
+            assert_eq!(a.covariance(), &a.covariance().transpose());
+            assert!(
+                (ia.nis - ib.nis).abs() <= 1e-13 * (1.0 + ib.nis),
+                "NIS at {k}"
+            );
+            assert!((ia.covariance - ib.covariance).abs().max() <= 1e-15 * scale);
+            // The read-only queries go through the same update.
+            let post = a.posterior(&selector, &z).unwrap();
+            assert!(
+                (post.state - b.posterior(&dense, &z).unwrap().state)
+                    .abs()
+                    .max()
+                    <= 1e-14 * scale
+            );
+        }
+    }
+    run::<3, 1>([0]);
+    run::<6, 3>([0, 1, 2]);
+    run::<6, 2>([4, 1]);
+    run::<15, 6>([0, 1, 2, 3, 4, 5]);
+}
+
+/// A selector naming a state that does not exist is refused where it is built, and a
+/// user model declaring one is refused at the update, the filter unchanged.
+#[test]
+fn selector_out_of_range_is_refused() {
+    let r = Matrix1::new(1.0);
+    assert!(matches!(
+        LinearMeasurement::<f64, 2, 1>::selecting([2], r),
+        Err(Error::InvalidParameter {
+            name: "selected state",
+            ..
+        })
+    ));
+    struct Bad;
+    impl MeasurementModel<f64, 2, 1> for Bad {
+        fn measurement(&self, x: &Vector2<f64>) -> Vector1<f64> {
+            Vector1::new(x[0])
+        }
+        fn jacobian(&self, _x: &Vector2<f64>) -> RowVector2<f64> {
+            RowVector2::new(1.0, 0.0)
+        }
+        fn noise_covariance(&self) -> Matrix1<f64> {
+            Matrix1::new(1.0)
+        }
+        fn selected_states(&self) -> Option<&[usize; 1]> {
+            Some(&[7])
+        }
+    }
+    let mut kf = cv_filter();
+    let before = bits(&kf);
+    assert!(matches!(
+        kf.update(&Bad, &Vector1::new(1.0)),
+        Err(Error::InvalidParameter {
+            name: "selected state",
+            ..
+        })
+    ));
+    assert_eq!(bits(&kf), before);
+}
+
+/// The predict that lends Φ and Q_d (`predict`) and the one that copies them into a
+/// `DiscreteStep` (`predict_step`) compute the same step, bit for bit; so do a model that
+/// lends nothing (the default `with_discrete_step`).
+#[test]
+fn lent_and_copied_predicts_agree_bit_for_bit() {
+    struct Copied(Matrix2<f64>, Matrix2<f64>);
+    impl ProcessModel<f64, 2> for Copied {
+        fn discrete_step(
+            &self,
+            x: &Vector2<f64>,
+            _step: Step<f64>,
+        ) -> Result<DiscreteStep<f64, 2>, Error> {
+            Ok(DiscreteStep {
+                state: self.0 * x,
+                transition_matrix: self.0,
+                process_noise: self.1,
+            })
+        }
+    }
+    let phi = Matrix2::new(1.0, 0.1, 0.0, 1.0);
+    let q = Matrix2::new(1e-3, 2e-4, 2e-4, 5e-3);
+    let lent = (
+        DiscreteLinearSystem::new(phi).unwrap(),
+        DiscreteNoise::new(q).unwrap(),
+    );
+    let copied = Copied(phi, q);
+    let mut a = cv_filter();
+    let mut b = a;
+    let mut c = a;
+    for _ in 0..50 {
+        a.predict(&lent, 0.1).unwrap();
+        let step = b.predict_step(&lent, 0.1).unwrap();
+        assert_eq!(step.transition_matrix, phi);
+        c.predict(&copied, 0.1).unwrap();
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!(bits(&a), bits(&c));
+    }
+}
+
+/// The finiteness guard is a sum: entries near the top of the range whose sum overflows
+/// are still finite, and the step is accepted (the exact check behind the guard), while a
+/// step that does overflow an entry is refused and leaves the filter unchanged.
+#[test]
+fn a_guard_that_overflows_does_not_refuse_a_finite_step() {
+    let p = Matrix2::new(1e308, 0.0, 0.0, 1e308);
+    let mut kf = KalmanFilter::new(Estimate::new(Vector2::new(1e308, 1e308), p).unwrap());
+    let identity = (
+        DiscreteLinearSystem::new(Matrix2::identity()).unwrap(),
+        DiscreteNoise::new(Matrix2::zeros()).unwrap(),
+    );
+    kf.predict(&identity, 1.0).unwrap();
+    assert_eq!(kf.covariance(), &p);
+    let before = bits(&kf);
+    let doubling = (
+        DiscreteLinearSystem::new(Matrix2::identity() * 2.0).unwrap(),
+        DiscreteNoise::new(Matrix2::zeros()).unwrap(),
+    );
+    assert!(matches!(
+        kf.predict(&doubling, 1.0),
+        Err(Error::NonFiniteResult { .. })
+    ));
+    assert_eq!(bits(&kf), before);
 }

@@ -74,6 +74,12 @@ fn run<T: Real, const N: usize, const M: usize>(steps: usize) -> usize {
     );
     let h = SMatrix::<T, M, N>::from_fn(|i, j| if i == j { T::one() } else { T::zero() });
     let sensor = LinearMeasurement::new(h, SMatrix::<T, M, M>::identity() * T::lit(0.5)).unwrap();
+    // The same H declared a selector takes the gathering path of the update.
+    let selector = LinearMeasurement::<T, N, M>::selecting(
+        core::array::from_fn(|i| i),
+        SMatrix::<T, M, M>::identity() * T::lit(0.5),
+    )
+    .unwrap();
     let mut kf =
         KalmanFilter::new(Estimate::new(SVector::zeros(), SMatrix::<T, N, N>::identity()).unwrap());
     let mut nis_sum = T::zero();
@@ -82,6 +88,7 @@ fn run<T: Real, const N: usize, const M: usize>(steps: usize) -> usize {
             let z = SVector::<T, M>::from_fn(|i, _| T::lit(((k + i) as f64 * 0.1).sin()));
             kf.predict(&process, T::lit(0.01)).unwrap();
             nis_sum += kf.update(&sensor, &z).unwrap().nis;
+            nis_sum += kf.update(&selector, &z).unwrap().nis;
             // Refusals and the helpers must not allocate either.
             let bad = SVector::<T, M>::from_element(T::lit(f64::NAN));
             assert!(kf.update(&sensor, &bad).is_err());

@@ -185,12 +185,12 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
             }
         },
     );
-    if !is_finite(check + entry_sum(&x_new) + nis) {
-        // The guard overflowed or something is not finite: look entry by entry.
-        if let Some(quantity) = refusal(&x_new, nis, p) {
-            restore_from_lower_written(p, &diagonal);
-            return Err(Error::NonFiniteResult { quantity });
-        }
+    // The guard overflowed or something is not finite: look entry by entry.
+    if !is_finite(check + entry_sum(&x_new) + nis)
+        && let Some(quantity) = refusal(&x_new, nis, p)
+    {
+        restore_from_lower_written(p, &diagonal);
+        return Err(Error::NonFiniteResult { quantity });
     }
     mirror_lower(p);
     *x = x_new;
@@ -242,19 +242,19 @@ fn propagate_covariance<T: Real, const N: usize>(
         // A small P is copied (in registers) so that it can be mirrored before the check:
         // the stores of the whole matrix then go out together.
         mirror_lower(p);
-        if !is_finite(entry_sum(p) + entry_sum(state)) {
-            if let Some(quantity) = refusal(state, T::zero(), p) {
-                *p = prior;
-                return Err(Error::NonFiniteResult { quantity });
-            }
+        if !is_finite(entry_sum(p) + entry_sum(state))
+            && let Some(quantity) = refusal(state, T::zero(), p)
+        {
+            *p = prior;
+            return Err(Error::NonFiniteResult { quantity });
         }
     } else {
         // A large one is restored from its untouched upper triangle and the diagonal.
-        if !is_finite(entry_sum(p) + entry_sum(state)) {
-            if let Some(quantity) = refusal(state, T::zero(), p) {
-                restore_from_lower_written(p, &diagonal);
-                return Err(Error::NonFiniteResult { quantity });
-            }
+        if !is_finite(entry_sum(p) + entry_sum(state))
+            && let Some(quantity) = refusal(state, T::zero(), p)
+        {
+            restore_from_lower_written(p, &diagonal);
+            return Err(Error::NonFiniteResult { quantity });
         }
         mirror_lower(p);
     }

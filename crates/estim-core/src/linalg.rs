@@ -70,6 +70,7 @@ pub(crate) fn entry_sum<T: Real, const R: usize, const C: usize>(a: &SMatrix<T, 
 /// `true` when `v` is finite: $v - v = 0$ exactly then (NaN and ±∞ give NaN). One
 /// subtraction and one comparison.
 #[inline(always)]
+#[allow(clippy::eq_op)] // v − v is the point: it is NaN exactly for NaN and ±∞
 pub(crate) fn is_finite<T: Real>(v: T) -> bool {
     v - v == T::zero()
 }

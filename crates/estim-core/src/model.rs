@@ -4,7 +4,7 @@
 //! and the discrete model $x_k = \Phi_{k-1} x_{k-1} + w_{k-1}$, $E\\\\{w_k w_k^\mathsf{T}\\\\} = Q_k$,
 //! $z_k = H_k x_k + v_k$, $E\\\\{v_k v_k^\mathsf{T}\\\\} = R_k$.
 
-use crate::linalg::{ensure_finite, validate_psd};
+use crate::linalg::{ensure_finite, is_finite, validate_psd};
 use crate::{Error, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
 
@@ -53,9 +53,8 @@ impl<T: Real> Step<T> {
     /// [`Error::InvalidParameter`] naming `dt` or `t`.
     #[inline]
     pub fn new(t: T, dt: T) -> Result<Self, Error> {
-        // `v - v == 0` exactly when `v` is finite (NaN and ±∞ give NaN): one subtraction
-        // and one comparison each, on the path of every predict.
-        if dt - dt == T::zero() && dt >= T::zero() && t - t == T::zero() {
+        // One subtraction and one comparison per check, on the path of every predict.
+        if is_finite(dt) && dt >= T::zero() && is_finite(t) {
             Ok(Step { t, dt })
         } else {
             Err(Self::refusal(t, dt))
@@ -181,7 +180,7 @@ pub trait MeasurementModel<T: Real, const N: usize, const M: usize> {
     }
 
     /// The states a *selector* measurement measures directly: `Some(states)` declares
-    /// that $H$ is the rows `states` of the identity ($z_j = x_{\text{states}[j]} + v_j$),
+    /// that $H$ is the rows `states` of the identity ($z_j = x_{s_j} + v_j$ with $s$ = `states`),
     /// so that an update gathers $U = P H^\mathsf{T}$ (columns of $P$) and
     /// $S = H U + R$ instead of multiplying by $H$ — the same numbers for fewer operations.
     /// `None` (the default) for any other $H$. When `Some`, [`jacobian`](Self::jacobian)
@@ -582,7 +581,7 @@ impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
         })
     }
 
-    /// A measurement of the states `states` themselves, $z_j = x_{\text{states}[j]} + v_j$:
+    /// A measurement of the states `states` themselves, $z_j = x_{s_j} + v_j$ with $s$ = `states`:
     /// $H$ is the rows `states` of the identity (a position fix of a navigation filter, the
     /// measured coordinates of a tracker). The filters use the structure
     /// ([`MeasurementModel::selected_states`]): an update gathers $P H^\mathsf{T}$ and
