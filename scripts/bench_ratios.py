@@ -9,7 +9,9 @@ Run the benchmark, then this script:
 
 It reads every `<id>/new/benchmark.json` + `estimates.json` under the criterion directory
 and prints, per case, the median time of each implementation and the ratios
-estim/baseline, estim/adskalman and estim/multicalc (below 1: estim is faster), the
+estim/baseline, estim/adskalman and estim/multicalc (below 1: estim is faster), the same
+for estim with its H declared a selector (`estim-selector`) against the baseline and
+adskalman, the
 scaling series with estim/baseline, and the whole-run throughput in samples per second.
 Ratios are what a noisy machine preserves: compare within one run.
 """
@@ -21,7 +23,7 @@ import re
 import sys
 from pathlib import Path
 
-IMPLS = ["estim", "baseline", "adskalman", "multicalc"]
+IMPLS = ["estim", "estim-selector", "baseline", "adskalman", "multicalc"]
 OPS = ["predict", "update", "predict+update"]
 
 
@@ -108,11 +110,13 @@ def main():
         rows.append(
             [op, ty, f"({n}, {m})"]
             + [fmt_time(t[i]) for i in IMPLS]
-            + [fmt_ratio(t["estim"], t["baseline"]), fmt_ratio(t["estim"], t["adskalman"]), fmt_ratio(t["estim"], t["multicalc"])]
+            + [fmt_ratio(t["estim"], t["baseline"]), fmt_ratio(t["estim"], t["adskalman"]), fmt_ratio(t["estim"], t["multicalc"]),
+               fmt_ratio(t["estim-selector"], t["baseline"]), fmt_ratio(t["estim-selector"], t["adskalman"])]
         )
     if rows:
         table(
-            ["op", "type", "(n, m)"] + IMPLS + ["estim/baseline", "estim/adskalman", "estim/multicalc"],
+            ["op", "type", "(n, m)"] + IMPLS
+            + ["estim/baseline", "estim/adskalman", "estim/multicalc", "selector/baseline", "selector/adskalman"],
             rows,
             args.markdown,
         )

@@ -1,6 +1,7 @@
 //! Zero heap allocation in predict and update: a counting global allocator records every
 //! allocation made on this test's thread while counting is switched on, and many filter
-//! steps of several sizes, in f64 and f32, must make none.
+//! steps of several sizes, in f64 and f32 (dense and selector measurements), and of the
+//! rest of the family (aided INS, EKF, RTS smoother), must make none.
 //!
 //! This binary holds a single test so no other test thread allocates concurrently; the
 //! counter is thread-local anyway.
@@ -100,6 +101,67 @@ fn run<T: Real, const N: usize, const M: usize>(steps: usize) -> usize {
     count
 }
 
+/// The rest of the family: the closed-loop aided INS (`ErrorStateFilter` over the Van Loan
+/// `Discretized` error model, feedback and reset at every fix), the EKF on the pendulum
+/// (RK4 mean, Van Loan linearization, nonlinear sensor) and the RTS smoother over
+/// caller-owned slices (`rts_smooth_into`). Returns the allocations counted.
+fn family(steps: usize) -> usize {
+    use estim::models::{Pendulum, PendulumSensor};
+    use estim::nav::design::{DesignParams, aided_filter};
+    use estim::nav::{Compensation, position_fix};
+    let params = DesignParams::default();
+    let mut ins = aided_filter(&params, Compensation::ClosedLoop).unwrap();
+    let fix = position_fix(params.sigma_p).unwrap();
+    let dt = 1.0 / params.fs;
+    let pendulum = Pendulum::new(9.81, 0.1, 1e-3).unwrap();
+    let sensor = PendulumSensor::new(1.0, 0.05).unwrap();
+    let mut ekf = KalmanFilter::new(
+        Estimate::new(SVector::<f64, 2>::new(0.5, 0.0), SMatrix::identity() * 0.1).unwrap(),
+    );
+    // The smoother's inputs and output, allocated before counting.
+    let first = FilterRecord {
+        time: 0.0,
+        predicted: *ekf.estimate(),
+        filtered: *ekf.estimate(),
+        transition_matrix: SMatrix::identity(),
+        process_noise: SMatrix::zeros(),
+    };
+    let mut records = vec![first; steps.min(500)];
+    let mut smoothed = vec![*ekf.estimate(); records.len()];
+    let mut sum = 0.0;
+    let count = allocations_in(|| {
+        for k in 0..steps {
+            let a = (k as f64 * 0.01).sin();
+            ins.propagate(&a, dt).unwrap();
+            let z = SVector::<f64, 1>::new((k as f64 * 0.003).cos());
+            let expected = SVector::<f64, 1>::new(ins.solution().p);
+            sum += ins.aid(&fix, &z, &expected).unwrap().nis;
+            let step = ekf.predict_step(&pendulum, 0.01).unwrap();
+            let predicted = *ekf.estimate();
+            let z = SVector::<f64, 1>::new((k as f64 * 0.05).sin() * 0.4);
+            sum += ekf.update(&sensor, &z).unwrap().nis;
+            // Record k + 1 holds step k (record 0 is the initial estimate).
+            if let Some(record) = records.get_mut(k + 1) {
+                *record = FilterRecord {
+                    time: (k + 1) as f64 * 0.01,
+                    predicted,
+                    filtered: *ekf.estimate(),
+                    transition_matrix: step.transition_matrix,
+                    process_noise: step.process_noise,
+                };
+            }
+        }
+        rts_smooth_into(&records, &mut smoothed).unwrap();
+    });
+    assert!(sum.is_finite());
+    assert!(
+        smoothed
+            .iter()
+            .all(|e| e.state().iter().all(|v| v.is_finite()))
+    );
+    count
+}
+
 #[test]
 fn predict_and_update_never_allocate() {
     // The counter works: a Vec allocation is seen.
@@ -115,6 +177,7 @@ fn predict_and_update_never_allocate() {
         ("f32 n=3 m=1", run::<f32, 3, 1>(10_000)),
         ("f32 n=6 m=3", run::<f32, 6, 3>(10_000)),
         ("f32 n=15 m=6", run::<f32, 15, 6>(2_000)),
+        ("aided INS, EKF, RTS", family(2_000)),
     ];
     for (case, count) in results {
         println!("{case}: {count} allocations");
