@@ -5,7 +5,7 @@ use crate::{AccelerometerSpec, Mechanization};
 use estim_augment::{AugmentedSystem, ShapingSystem};
 use estim_core::params::{finite, positive, require};
 use estim_core::{ContinuousLinearSystem, ContinuousNoise, Error, LinearMeasurement, Real};
-use nalgebra::{Matrix1, Matrix2, Matrix2x1, RowVector3, SVector};
+use nalgebra::{Matrix1, Matrix2, Matrix2x1, SVector};
 
 /// The error-state model of the 1-D INS (SPEC.md §5.3), state $x = [\delta p, \delta v, b]$,
 /// noise $w = [w_a, w_b]$:
@@ -38,16 +38,15 @@ pub fn error_model<T: Real>(
 }
 
 /// The position fix of SPEC.md §5.3 as a measurement of the error state:
-/// $y = z - \hat p = \delta p + v$, $H = [1\ 0\ 0]$, $R = \sigma_p^2$ \[28\].
+/// $y = z - \hat p = \delta p + v$, $H = [1\ 0\ 0]$, $R = \sigma_p^2$ \[28\]. $H$ selects
+/// the position error, and is declared so ([`LinearMeasurement::selecting`]): the update
+/// gathers instead of multiplying.
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] unless $\sigma_p$ is finite and $> 0$.
 pub fn position_fix<T: Real>(sigma_p: T) -> Result<LinearMeasurement<T, 3, 1>, Error> {
     let sigma_p = positive("sigma_p", sigma_p)?;
-    LinearMeasurement::new(
-        RowVector3::new(T::one(), T::zero(), T::zero()),
-        Matrix1::new(sigma_p * sigma_p),
-    )
+    LinearMeasurement::selecting([0], Matrix1::new(sigma_p * sigma_p))
 }
 
 /// A 1-D navigation solution: position, velocity and accelerometer-bias estimate.
