@@ -55,13 +55,13 @@ def main():
     args = ap.parse_args()
     exe = binary()
     imps = args.impl.split(",")
-    print(f"{'case':<12}" + "".join(f"{i:>12}" for i in imps) + "   estim/baseline  estim/adskalman")
+    print(f"{'case':<12}" + "".join(f"{i:>16}" for i in imps) + "   estim/baseline  estim/adskalman")
     for case in args.case.split(","):
         ty, shape = case.split("/")
         per = {}
         for imp in imps:
             per[imp] = (count(exe, imp, ty, shape, LONG, args.op) - count(exe, imp, ty, shape, SHORT, args.op)) / (LONG - SHORT)
-        line = f"{case:<12}" + "".join(f"{per[i]:>12.1f}" for i in imps)
+        line = f"{case:<12}" + "".join(f"{per[i]:>16.1f}" for i in imps)
         if "estim" in per and "baseline" in per:
             line += f"   {per['estim'] / per['baseline']:>14.3f}"
         if "estim" in per and "adskalman" in per:
