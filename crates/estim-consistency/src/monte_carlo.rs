@@ -8,9 +8,7 @@ use crate::{
     standardized_innovation, student_t_quantile_two_sided,
 };
 use estim_core::params::{positive, require};
-use estim_core::{
-    DiscreteStep, Estimate, Innovation, KalmanFilter, MeasurementModel, ProcessModel, Real, Step,
-};
+use estim_core::{Estimate, Innovation, KalmanFilter, MeasurementModel, ProcessModel, Real};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::SVector;
 use rand::SeedableRng;
@@ -93,21 +91,6 @@ where
     #[inline]
     fn estimate(&self) -> Estimate<T, N> {
         *self.filter.estimate()
-    }
-}
-
-/// A shared process model, by reference (estim-core implements [`ProcessModel`] for pairs
-/// of references, not for a reference to any model).
-struct Shared<'a, P>(&'a P);
-
-impl<T: Real, const N: usize, P: ProcessModel<T, N>> ProcessModel<T, N> for Shared<'_, P> {
-    #[inline]
-    fn discrete_step(
-        &self,
-        x: &SVector<T, N>,
-        step: Step<T>,
-    ) -> Result<DiscreteStep<T, N>, estim_core::Error> {
-        self.0.discrete_step(x, step)
     }
 }
 
@@ -442,7 +425,7 @@ where
     {
         let at = |step: usize| move |error: estim_core::Error| Error::Run { run, step, error };
         let mut truth = TruthSimulator::new(
-            Shared(&self.process),
+            &self.process,
             &self.measurement,
             &self.initial,
             run_rng(self.seed, run),

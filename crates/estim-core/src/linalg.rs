@@ -41,7 +41,9 @@ pub fn ensure_finite_result<T: Real, const R: usize, const C: usize>(
     a: &SMatrix<T, R, C>,
     quantity: Quantity,
 ) -> Result<(), Error> {
-    if finiteness(a) == T::zero() {
+    // The guard first (one sum, no branch per entry); the entries one by one only when it
+    // is not finite, which an overflowing sum of finite entries can also make it.
+    if is_finite(entry_sum(a)) || first_non_finite(a).is_none() {
         Ok(())
     } else {
         Err(Error::NonFiniteResult { quantity })
@@ -50,7 +52,10 @@ pub fn ensure_finite_result<T: Real, const R: usize, const C: usize>(
 
 /// $\sum_{ij} a_{ij}$ in eight lanes added pairwise: the guard of
 /// [`product_columns_checked`] for a vector or matrix (finite when every entry is finite
-/// and the sum does not overflow, never finite otherwise).
+/// and the sum does not overflow, never finite otherwise: NaN and ±∞ propagate through
+/// additions). One sum replaces `R·C` branches, and the guards of several results can be
+/// tested with one branch; the eight independent partial sums keep the loop free of a
+/// serial chain of additions, so it vectorizes.
 #[inline(always)]
 pub(crate) fn entry_sum<T: Real, const R: usize, const C: usize>(a: &SMatrix<T, R, C>) -> T {
     const LANES: usize = 8;
@@ -73,27 +78,6 @@ pub(crate) fn entry_sum<T: Real, const R: usize, const C: usize>(a: &SMatrix<T, 
 #[allow(clippy::eq_op)] // v − v is the point: it is NaN exactly for NaN and ±∞
 pub(crate) fn is_finite<T: Real>(v: T) -> bool {
     v - v == T::zero()
-}
-
-/// $\sum_{ij} 0 \cdot a_{ij}$: zero exactly when every entry of `a` is finite (NaN and ±∞
-/// times zero are NaN, a finite value times zero is ±0), NaN otherwise. Summing is cheaper
-/// than `R·C` branches, and sums of several results can be tested with one branch; eight
-/// independent partial sums keep the loop free of a serial chain of additions, so it
-/// vectorizes.
-#[inline(always)]
-pub(crate) fn finiteness<T: Real, const R: usize, const C: usize>(a: &SMatrix<T, R, C>) -> T {
-    const LANES: usize = 8;
-    let (chunks, rest) = a.as_slice().as_chunks::<LANES>();
-    let mut acc = [T::zero(); LANES];
-    for chunk in chunks {
-        for (sum, v) in acc.iter_mut().zip(chunk) {
-            *sum += *v * T::zero();
-        }
-    }
-    for (sum, v) in acc.iter_mut().zip(rest) {
-        *sum += *v * T::zero();
-    }
-    tree_sum8(&acc)
 }
 
 /// $\sum_i a_i$ of eight terms added pairwise (a balanced tree): three dependent
