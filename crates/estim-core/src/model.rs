@@ -581,8 +581,8 @@ impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
         })
     }
 
-    /// A measurement of the states `states` themselves, $z_j = x_{s_j} + v_j$ with $s$ = `states`:
-    /// $H$ is the rows `states` of the identity (a position fix of a navigation filter, the
+    /// A measurement of the states `states` themselves (SPEC.md §1 eq. \[5\]),
+    /// $z_j = x_{s_j} + v_j$ with $s$ = `states`: $H$ is the rows `states` of the identity (a position fix of a navigation filter, the
     /// measured coordinates of a tracker). The filters use the structure
     /// ([`MeasurementModel::selected_states`]): an update gathers $P H^\mathsf{T}$ and
     /// $H P H^\mathsf{T}$ from $P$ instead of multiplying, and $h(\hat x)$ is a gather too;
