@@ -720,3 +720,38 @@ fn a_guard_that_overflows_does_not_refuse_a_finite_step() {
     ));
     assert_eq!(bits(&kf), before);
 }
+
+/// A state selected twice with a noiseless R makes S singular: the selector update refuses
+/// it as the dense update of the same H does (the same pivot floor), the filter unchanged;
+/// with noise on the copies both accept it, with the same result.
+#[test]
+fn selector_refuses_a_singular_s_like_the_dense_update() {
+    let p = Matrix2::new(3.0, 0.4, 0.4, 2.0);
+    let kf = KalmanFilter::new(Estimate::new(Vector2::new(0.5, -1.0), p).unwrap());
+    let z = Vector2::new(1.0, 1.1);
+    // Zero noise on the two copies, and noise far below the pivot's rounding error.
+    for r in [Matrix2::zeros(), Matrix2::new(0.0, 0.0, 0.0, 1e-15)] {
+        let selector = LinearMeasurement::<f64, 2, 2>::selecting([0, 0], r).unwrap();
+        let dense = LinearMeasurement::new(*selector.matrix(), r).unwrap();
+        let (mut a, mut b) = (kf, kf);
+        let before = bits(&a);
+        let (ia, ib) = (a.update(&selector, &z), b.update(&dense, &z));
+        assert!(
+            matches!(ia, Err(Error::NotPositiveDefinite { pivot: 1, .. })),
+            "{ia:?}"
+        );
+        assert!(matches!(
+            ib,
+            Err(Error::NotPositiveDefinite { pivot: 1, .. })
+        ));
+        assert_eq!(bits(&a), before);
+    }
+    let r = Matrix2::new(0.5, 0.0, 0.0, 0.5);
+    let selector = LinearMeasurement::<f64, 2, 2>::selecting([0, 0], r).unwrap();
+    let dense = LinearMeasurement::new(*selector.matrix(), r).unwrap();
+    let (mut a, mut b) = (kf, kf);
+    a.update(&selector, &z).unwrap();
+    b.update(&dense, &z).unwrap();
+    assert!((a.covariance() - b.covariance()).abs().max() < 1e-15);
+    assert!((a.state() - b.state()).abs().max() < 1e-15);
+}

@@ -104,8 +104,9 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
     let floor = match selected {
         Some(states) => {
             // H selects states: U = P Hᵀ is columns of P and S = H U + R entries of U,
-            // gathered, not multiplied. S is then formed with one rounding per entry, so
-            // the pivots need no floor beyond the factorization's own ε test.
+            // gathered, not multiplied. The pivot floor is the dense one for this H
+            // (Σ_k H_jk² P_kk = P at the selected state), so that the two refuse alike: a
+            // state selected twice with a noiseless R leaves a pivot of rounding noise.
             if states.iter().any(|&k| k >= N) {
                 return Err(selector_refusal(states));
             }
@@ -119,7 +120,9 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
                     s[(i, j)] = u[(states[i], j)] + r[(i, j)];
                 }
             }
-            SVector::zeros()
+            let n = T::lit(N as f64);
+            let scale = n * T::default_epsilon();
+            SVector::from_fn(|j, _| scale * (n * u[(states[j], j)] + r[(j, j)].abs()))
         }
         None => {
             // U = P Hᵀ (P symmetric).

@@ -586,9 +586,8 @@ impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
     /// measured coordinates of a tracker). The filters use the structure
     /// ([`MeasurementModel::selected_states`]): an update gathers $P H^\mathsf{T}$ and
     /// $H P H^\mathsf{T}$ from $P$ instead of multiplying, and $h(\hat x)$ is a gather too;
-    /// the results equal those of [`new`](Self::new) with the same $H$ (the products only
-    /// add exact zeros), except that $S$, formed without cancellation, needs no rounding
-    /// floor on its pivots.
+    /// the results, refusals included, equal those of [`new`](Self::new) with the same $H$
+    /// (the products only add exact zeros).
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for an index `≥ N`; as [`new`](Self::new) for $R$.
