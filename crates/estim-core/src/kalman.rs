@@ -57,7 +57,7 @@ pub struct Posterior<T: Real, const N: usize, const M: usize> {
 /// division when `M = 1`. $U$ is computed once; of the symmetric results $S$ and $P^+$ only
 /// the lower triangle is computed, then mirrored, so both are exactly symmetric:
 /// $S_{ij} = (HU)\_{ij} + R_{ij}$ and
-/// $P^+\_{ij} = P^-\_{ij} + (W_{ij} + W_{ji})$ with $W = V K^\mathsf{T}$ for $i \ge j$
+/// $P^+\_{ij} = (P^-\_{ij} + W_{ij}) + W_{ji}$ with $W = V K^\mathsf{T}$ for $i \ge j$
 /// ($P^-$ and $R$ are symmetric: the lower triangles are read there).
 ///
 /// Returns the [`Posterior`] without touching its inputs.
@@ -120,9 +120,7 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
                     s[(i, j)] = u[(states[i], j)] + r[(i, j)];
                 }
             }
-            let n = T::lit(N as f64);
-            let scale = n * T::default_epsilon();
-            SVector::from_fn(|j, _| scale * (n * u[(states[j], j)] + r[(j, j)].abs()))
+            rounding_floor::<T, N, M>(&SVector::from_fn(|j, _| u[(states[j], j)]), r)
         }
         None => {
             // U = P Hᵀ (P symmetric).
@@ -149,11 +147,9 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
     #[allow(clippy::op_ref)]
     let x_new = *x + &k * residual;
     let nis = factor.inverse_quadratic_form(residual);
-    // V = ½ K S − U ;  W = V Kᵀ ;  P⁺ = P + (W + Wᵀ), computed for i ≥ j and written
-    // transposed, into the upper triangle: the lower one still holds P (P is symmetric),
-    // so that P can be restored should anything be non-finite. Each entry is checked as it
-    // is made, from a register, together with x̂⁺ and the NIS: one branch. Then P⁺ is
-    // mirrored down.
+    // V = ½ K S − U, then P⁺ = (P + V Kᵀ) + K Vᵀ for i ≥ j, written in place into the
+    // lower triangle (the upper one and the saved diagonal still hold P, to restore it if
+    // the step is refused), checked by one guard with x̂⁺ and the NIS, mirrored up.
     let mut v = -u;
     product_columns::<T, N, M, M>(
         &k,
@@ -174,6 +170,8 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
             }
         },
     );
+    // The guard of P⁺ is summed as its entries are made: at (6, 3) that measured about 8%
+    // faster than summing P⁺ afterwards, as the predict does (interleaved timing).
     let check = product_columns_checked::<T, N, M, N>(
         &k,
         |c, j| v[(j, c)],
@@ -188,7 +186,6 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
             }
         },
     );
-    // The guard overflowed or something is not finite: look entry by entry.
     if !is_finite(check + entry_sum(&x_new) + nis)
         && let Some(quantity) = refusal(&x_new, nis, p)
     {
@@ -210,12 +207,14 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
 /// $P^- = \Phi P \Phi^\mathsf{T} + Q_d$ for a symmetric $P$, in place, with the check of
 /// the propagated mean $f(\hat x)$ (`state`): the product $A = \Phi P$ in full, then only
 /// the triangle $i \ge j$ of $A \Phi^\mathsf{T} + Q_d$ ($Q_d$ is symmetric: its lower
-/// triangle is read), checked entry by entry as it is made and mirrored up — exactly
-/// symmetric, at about three quarters of the cost of the two full products.
+/// triangle is read), mirrored up — exactly symmetric, at about three quarters of the
+/// cost of the two full products.
 ///
-/// Only the lower triangle of `p` is overwritten before the check, so on a non-finite
-/// entry (or a non-finite `state`) $P$ is restored from its untouched upper triangle and
-/// its saved diagonal, and the error returned: no copy of $P$ is made.
+/// The guard is one sum of every entry of `p` and of `state` ([`entry_sum`]): finite
+/// unless something is not, or the sum overflowed; only then are the entries looked at
+/// one by one ([`refusal`]). On a refusal `p` is restored: for `N ≤ SMALL` from a copy
+/// (registers; such a P is mirrored before the check, so that its stores go out
+/// together), otherwise from its untouched upper triangle and saved diagonal.
 #[inline(always)]
 fn propagate_covariance<T: Real, const N: usize>(
     state: &SVector<T, N>,
@@ -238,27 +237,20 @@ fn propagate_covariance<T: Real, const N: usize>(
             }
         },
     );
-    // The guard: the sum of every entry of `p` and of the state, finite unless something
-    // is not (or the sum overflowed; then the entries are looked at one by one, off the
-    // hot path), summed after the products so that it adds no work inside them.
     if N <= SMALL {
-        // A small P is copied (in registers) so that it can be mirrored before the check:
-        // the stores of the whole matrix then go out together.
         mirror_lower(p);
-        if !is_finite(entry_sum(p) + entry_sum(state))
-            && let Some(quantity) = refusal(state, T::zero(), p)
-        {
+    }
+    if !is_finite(entry_sum(p) + entry_sum(state))
+        && let Some(quantity) = refusal(state, T::zero(), p)
+    {
+        if N <= SMALL {
             *p = prior;
-            return Err(Error::NonFiniteResult { quantity });
-        }
-    } else {
-        // A large one is restored from its untouched upper triangle and the diagonal.
-        if !is_finite(entry_sum(p) + entry_sum(state))
-            && let Some(quantity) = refusal(state, T::zero(), p)
-        {
+        } else {
             restore_from_lower_written(p, &diagonal);
-            return Err(Error::NonFiniteResult { quantity });
         }
+        return Err(Error::NonFiniteResult { quantity });
+    }
+    if N > SMALL {
         mirror_lower(p);
     }
     Ok(())
@@ -327,13 +319,24 @@ fn pivot_floor<T: Real, const N: usize, const M: usize>(
     p: &SMatrix<T, N, N>,
     r: &SMatrix<T, M, M>,
 ) -> SVector<T, M> {
-    let n = T::lit(N as f64);
-    let scale = n * T::default_epsilon();
     // (H ∘ H) diag(P) by the product kernel: the sums over k run in vector lanes.
     let h2 = h.component_mul(h);
-    let mut s = SVector::<T, M>::zeros();
-    product_columns::<T, M, N, 1>(&h2, |k, _| p[(k, k)], false, |j, _, v| s[j] = v);
-    SVector::from_fn(|j, _| scale * (n * s[j] + r[(j, j)].abs()))
+    let mut weights = SVector::<T, M>::zeros();
+    product_columns::<T, M, N, 1>(&h2, |k, _| p[(k, k)], false, |j, _, v| weights[j] = v);
+    rounding_floor::<T, N, M>(&weights, r)
+}
+
+/// $n\,\varepsilon\,(n\,w_j + |R_{jj}|)$ with $w_j = \sum_k H_{jk}^2 P_{kk}$: the floor
+/// of [`pivot_floor`], from the weights (for a selector $H$, $w_j$ is $P$ at the selected
+/// state).
+#[inline(always)]
+fn rounding_floor<T: Real, const N: usize, const M: usize>(
+    weights: &SVector<T, M>,
+    r: &SMatrix<T, M, M>,
+) -> SVector<T, M> {
+    let n = T::lit(N as f64);
+    let scale = n * T::default_epsilon();
+    SVector::from_fn(|j, _| scale * (n * weights[j] + r[(j, j)].abs()))
 }
 
 /// The Kalman filter of SPEC.md §3, with the Joseph-form covariance update.
