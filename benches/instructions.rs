@@ -42,25 +42,25 @@ enum Op {
 }
 
 #[inline(never)]
-fn run<T, S: Subject<T, M>, const M: usize>(mut subject: S, steps: usize, op: Op) {
+fn run<T, S: Subject<T, M>, const M: usize>(subject: &mut S, steps: usize, op: Op) {
     match op {
         Op::Both => {
             for _ in 0..steps {
                 subject.predict();
                 subject.update();
-                black_box(&mut subject);
+                black_box(&mut *subject);
             }
         }
         Op::Predict => {
             for _ in 0..steps {
                 subject.predict();
-                black_box(&mut subject);
+                black_box(&mut *subject);
             }
         }
         Op::Update => {
             for _ in 0..steps {
                 subject.update();
-                black_box(&mut subject);
+                black_box(&mut *subject);
             }
         }
     }
@@ -76,15 +76,15 @@ fn case<T, const N: usize, const M: usize>(
     Const<M>: DimMin<Const<M>, Output = Const<M>>,
 {
     match implementation {
-        "estim" => run(EstimSubject::new(model), steps, op),
+        "estim" => run(&mut EstimSubject::new(model), steps, op),
         "estim-selector" => run(
-            EstimSelectorSubject::new(model).expect("a selector H"),
+            &mut EstimSelectorSubject::new(model).expect("a selector H"),
             steps,
             op,
         ),
-        "baseline" => run(BaselineSubject::new(model), steps, op),
-        "adskalman" => run(AdsSubject::new(model), steps, op),
-        "multicalc" => run(MulticalcSubject::new(model), steps, op),
+        "baseline" => run(&mut BaselineSubject::new(model), steps, op),
+        "adskalman" => run(&mut AdsSubject::new(model), steps, op),
+        "multicalc" => run(&mut MulticalcSubject::new(model), steps, op),
         other => panic!("unknown implementation {other}"),
     }
 }
@@ -111,10 +111,10 @@ where
     };
     let (mut te, mut tb, mut ta, mut ts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..rounds {
-        te.push(time(&mut || step_many(&mut e, steps, op)));
-        ts.push(time(&mut || step_many(&mut sel, steps, op)));
-        tb.push(time(&mut || step_many(&mut b, steps, op)));
-        ta.push(time(&mut || step_many(&mut a, steps, op)));
+        te.push(time(&mut || run(&mut e, steps, op)));
+        ts.push(time(&mut || run(&mut sel, steps, op)));
+        tb.push(time(&mut || run(&mut b, steps, op)));
+        ta.push(time(&mut || run(&mut a, steps, op)));
     }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
@@ -136,21 +136,6 @@ where
         median(&mut rs),
         median(&mut rsa)
     );
-}
-
-#[inline(never)]
-fn step_many<T, S: Subject<T, M>, const M: usize>(subject: &mut S, steps: usize, op: Op) {
-    for _ in 0..steps {
-        match op {
-            Op::Both => {
-                subject.predict();
-                subject.update();
-            }
-            Op::Predict => subject.predict(),
-            Op::Update => subject.update(),
-        }
-        black_box(&mut *subject);
-    }
 }
 
 fn main() {
