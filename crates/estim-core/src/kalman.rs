@@ -182,7 +182,7 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
                 p[(i, j)] = entry;
                 entry
             } else {
-                T::zero()
+                -T::zero()
             }
         },
     );

@@ -60,7 +60,9 @@ pub fn ensure_finite_result<T: Real, const R: usize, const C: usize>(
 pub(crate) fn entry_sum<T: Real, const R: usize, const C: usize>(a: &SMatrix<T, R, C>) -> T {
     const LANES: usize = 8;
     let (chunks, rest) = a.as_slice().as_chunks::<LANES>();
-    let mut acc = [T::zero(); LANES];
+    // Lanes start from −0, the identity of addition (x + (−0) = x for every x, −0 and NaN
+    // included), which the compiler folds away; from +0 each lane would cost an addition.
+    let mut acc = [-T::zero(); LANES];
     for chunk in chunks {
         for (sum, v) in acc.iter_mut().zip(chunk) {
             *sum += *v;
@@ -154,12 +156,12 @@ pub(crate) fn product_columns<T: Real, const R: usize, const K: usize, const C: 
 ) {
     columns::<T, R, K, C, false>(a, &b, lower, |i, j, s| {
         out(i, j, s);
-        T::zero()
+        -T::zero()
     });
 }
 
-/// [`product_columns`] whose `out` returns the value it stored (or zero for a skipped
-/// entry), and which returns the sum of those values: a guard, finite when every value is
+/// [`product_columns`] whose `out` returns the value it stored (or −0 for a skipped
+/// entry: the identity of addition, which costs nothing), and which returns the sum of those values: a guard, finite when every value is
 /// finite and the sum does not overflow, never finite when a value is not (NaN and ±∞
 /// propagate through additions). A caller that finds the guard non-finite checks the
 /// stored values one by one ([`first_non_finite`]) to tell the two cases apart, off the hot
@@ -187,7 +189,9 @@ fn columns<T: Real, const R: usize, const K: usize, const C: usize, const CHECK:
     let block = block_rows::<T>();
     let full = R / block;
     let rem = R % block;
-    let mut check = [T::zero(); MAX_BLOCK];
+    // From −0, the identity of addition, so that the first addition folds away (as in
+    // `entry_sum`).
+    let mut check = [-T::zero(); MAX_BLOCK];
     let mut emit = |r0: usize, rows: usize, j: usize, s: &[T; MAX_BLOCK]| {
         for l in 0..rows {
             let v = out(r0 + l, j, s[l]);
