@@ -170,8 +170,8 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
             }
         },
     );
-    // The guard of P⁺ is summed as its entries are made: at (6, 3) that measured about 8%
-    // faster than summing P⁺ afterwards, as the predict does (interleaved timing).
+    // The guard of P⁺ is summed as its entries are made, as in the predict: at (6, 3)
+    // that measured about 8% faster than summing P⁺ afterwards (interleaved timing).
     let check = product_columns_checked::<T, N, M, N>(
         &k,
         |c, j| v[(j, c)],
@@ -210,8 +210,9 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
 /// triangle is read), mirrored up — exactly symmetric, at about three quarters of the
 /// cost of the two full products.
 ///
-/// The guard is one sum of every entry of `p` and of `state` ([`entry_sum`]): finite
-/// unless something is not, or the sum overflowed; only then are the entries looked at
+/// The guard is one sum of the entries of the new lower triangle, added up in the product
+/// kernel as they are made ([`product_columns_checked`]), and of `state` ([`entry_sum`]):
+/// finite unless something is not, or the sum overflowed; only then are the entries looked at
 /// one by one ([`refusal`]). On a refusal `p` is restored: for `N ≤ SMALL` from a copy
 /// (registers; such a P is mirrored before the check, so that its stores go out
 /// together), otherwise from its untouched upper triangle and saved diagonal.
@@ -227,20 +228,26 @@ fn propagate_covariance<T: Real, const N: usize>(
     let diagonal = p.diagonal();
     #[allow(clippy::op_ref)] // by reference: no copy of P into the call
     let a = phi * &*p;
-    product_columns::<T, N, N, N>(
+    // The guard is summed as the entries are made, as in the update (no re-reading of
+    // entries just stored).
+    let check = product_columns_checked::<T, N, N, N>(
         &a,
         |k, j| phi[(j, k)],
         true,
         |i, j, v| {
             if i >= j {
-                p[(i, j)] = v + q[(i, j)];
+                let entry = v + q[(i, j)];
+                p[(i, j)] = entry;
+                entry
+            } else {
+                -T::zero()
             }
         },
     );
     if N <= SMALL {
         mirror_lower(p);
     }
-    if !is_finite(entry_sum(p) + entry_sum(state))
+    if !is_finite(check + entry_sum(state))
         && let Some(quantity) = refusal(state, T::zero(), p)
     {
         if N <= SMALL {
