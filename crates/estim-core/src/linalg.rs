@@ -23,9 +23,36 @@ pub fn first_non_finite<T: Real, const R: usize, const C: usize>(
     None
 }
 
-/// `Ok` if every entry of `a` is finite, else [`Error::NonFinite`] naming `quantity`.
+/// `Ok` if every entry of `a` is finite, else [`Error::NonFinite`] naming `quantity` and
+/// the first non-finite entry.
+///
+/// The test is one sum of the entries ([`entry_sum`]) and one branch; only a sum that is
+/// not finite (an entry that is not, or an overflow of finite ones) has the entries looked
+/// at one by one, off the hot path.
 #[inline]
 pub fn ensure_finite<T: Real, const R: usize, const C: usize>(
+    a: &SMatrix<T, R, C>,
+    quantity: Quantity,
+) -> Result<(), Error> {
+    if R * C == 1 {
+        // One entry: its classification (a test of its exponent bits) measured faster
+        // than the subtraction and comparison of `is_finite` (f64 (3, 1) update).
+        return match first_non_finite(a) {
+            None => Ok(()),
+            Some((row, col)) => Err(Error::NonFinite { quantity, row, col }),
+        };
+    }
+    if is_finite(entry_sum(a)) {
+        Ok(())
+    } else {
+        non_finite_entry(a, quantity)
+    }
+}
+
+/// The exact check behind [`ensure_finite`]'s sum.
+#[cold]
+#[inline(never)]
+fn non_finite_entry<T: Real, const R: usize, const C: usize>(
     a: &SMatrix<T, R, C>,
     quantity: Quantity,
 ) -> Result<(), Error> {
