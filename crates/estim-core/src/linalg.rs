@@ -623,6 +623,26 @@ mod tests {
         assert!(ensure_finite_result(&a, Quantity::State).is_err());
         a[(2, 1)] = f64::NAN;
         assert!(ensure_finite_result(&a, Quantity::State).is_err());
+        // ensure_finite names the first non-finite entry; its guard sum overflowing on
+        // finite entries is not a refusal; −∞ and +∞ that would cancel are both found.
+        assert_eq!(
+            ensure_finite(&a, Quantity::Measurement),
+            Err(Error::NonFinite {
+                quantity: Quantity::Measurement,
+                row: 2,
+                col: 1
+            })
+        );
+        let huge = Matrix3::<f64>::from_element(f64::MAX);
+        assert!(!is_finite(entry_sum(&huge)));
+        assert!(ensure_finite(&huge, Quantity::Measurement).is_ok());
+        let mut opposite = Matrix3::<f32>::zeros();
+        opposite[(0, 1)] = f32::INFINITY;
+        opposite[(1, 2)] = f32::NEG_INFINITY;
+        assert!(ensure_finite(&opposite, Quantity::Measurement).is_err());
+        let one = nalgebra::Vector1::new(f64::NAN);
+        assert!(ensure_finite(&one, Quantity::Measurement).is_err());
+        assert!(ensure_finite(&nalgebra::Vector1::new(f64::MAX), Quantity::State).is_ok());
     }
 
     #[test]
