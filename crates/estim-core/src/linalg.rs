@@ -374,9 +374,9 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
                 let ljk = p[(j, k)];
                 dj -= ljk * ljk * p[(k, k)];
             }
-            // Refuses NaN (every comparison false), ±∞ (`dj - dj` is NaN) and pivots at
-            // or below ε·a_jj or the floor.
-            if !(dj > eps * a[(j, j)] && dj > floor[j] && is_finite(dj)) {
+            // Refuses NaN (every comparison false), +∞ (not below itself),
+            // and pivots at or below ε·a_jj or the floor (−∞ among them).
+            if !(dj > eps * a[(j, j)] && dj > floor[j] && dj < T::lit(f64::INFINITY)) {
                 return Err(Self::refusal(quantity, j, dj));
             }
             p[(j, j)] = dj;
@@ -495,7 +495,8 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
     pub fn inverse_quadratic_form(&self, b: &SVector<T, M>) -> T {
         let mut y = *b;
         self.forward(&mut y);
-        let mut q = T::zero();
+        // From −0, the identity of addition (folded away; +0 would cost an addition).
+        let mut q = -T::zero();
         for i in 0..M {
             q += y[i] * y[i] * self.inv_d[i];
         }
