@@ -606,6 +606,15 @@ mod tests {
         assert!(Ldlt::new(&singular, Quantity::Covariance).is_err());
         let nan = Matrix3::new(f64::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
         assert!(Ldlt::new(&nan, Quantity::Covariance).is_err());
+        // An infinite pivot, first or later, in f64 and f32.
+        let inf = Matrix3::new(1.0, 0.0, 0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0, 1.0);
+        assert!(matches!(
+            Ldlt::new(&inf, Quantity::Covariance),
+            Err(Error::NotPositiveDefinite { pivot: 1, .. })
+        ));
+        let inf32 = nalgebra::Matrix1::new(f32::INFINITY);
+        assert!(Ldlt::new(&inf32, Quantity::Covariance).is_err());
+        assert!(Ldlt::new(&nalgebra::Matrix1::new(f32::MAX), Quantity::Covariance).is_ok());
     }
 
     #[test]
