@@ -447,12 +447,15 @@ impl<T: Real, const N: usize> KalmanFilter<T, N> {
         dt: T,
     ) -> Result<(), Error> {
         let step = Step::new(self.time, dt)?;
+        let x = self.estimate.state;
         let estimate = &mut self.estimate;
-        let covariance = &mut estimate.covariance;
-        let state = process.with_discrete_step(&estimate.state, step, |state, phi, q| {
-            propagate_covariance(state, phi, covariance, q).map(|()| *state)
+        // The new state is committed where it is lent, once P⁻ is accepted: returned through
+        // the nested results it would be copied twice on the stack.
+        process.with_discrete_step(&x, step, |state, phi, q| {
+            propagate_covariance(state, phi, &mut estimate.covariance, q)?;
+            estimate.state = *state;
+            Ok(())
         })??;
-        estimate.state = state;
         self.time += dt;
         Ok(())
     }

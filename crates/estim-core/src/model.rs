@@ -233,7 +233,9 @@ pub trait ProcessModel<T: Real, const N: usize> {
     /// The default is [`discrete_step`](Self::discrete_step) followed by `apply`. Models
     /// that hold $\Phi$ and $Q_d$ (a discrete pair, [`Discretized`](crate::Discretized))
     /// override it to lend their own matrices, so that a predict copies no $N \times N$
-    /// matrix; an override must hand over exactly what `discrete_step` returns.
+    /// matrix. An override must hand over exactly what `discrete_step` returns, and call
+    /// `apply` once, after anything that can fail: `apply` commits the predict, so an error
+    /// after it would leave the filter changed.
     ///
     /// # Errors
     /// As [`discrete_step`](Self::discrete_step).
