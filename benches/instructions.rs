@@ -101,7 +101,8 @@ where
     use std::time::Instant;
     let steps = (2_000_000 / (N * N * N + 50)).max(200);
     let mut e = EstimSubject::new(model);
-    let mut sel = EstimSelectorSubject::new(model).expect("a selector H");
+    // The random models of the scaling series have no selector H.
+    let mut sel = EstimSelectorSubject::new(model);
     let mut b = BaselineSubject::new(model);
     let mut a = AdsSubject::new(model);
     let time = |f: &mut dyn FnMut()| {
@@ -112,13 +113,16 @@ where
     let (mut te, mut tb, mut ta, mut ts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..rounds {
         te.push(time(&mut || run(&mut e, steps, op)));
-        ts.push(time(&mut || run(&mut sel, steps, op)));
+        if let Some(sel) = sel.as_mut() {
+            ts.push(time(&mut || run(sel, steps, op)));
+        }
         tb.push(time(&mut || run(&mut b, steps, op)));
         ta.push(time(&mut || run(&mut a, steps, op)));
     }
+    // NaN for a subject not timed (no selector H).
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
     };
     let mut re: Vec<f64> = te.iter().zip(&tb).map(|(e, b)| e / b).collect();
     let mut ra: Vec<f64> = te.iter().zip(&ta).map(|(e, a)| e / a).collect();
@@ -138,6 +142,11 @@ where
     );
 }
 
+/// The random model of the scaling series at (N, M), with the criterion bench's seed.
+fn scaling_model<const N: usize, const M: usize>() -> Model<f64, N, M> {
+    models::random::<N, M>(0x5ca1_0000 + N as u64)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.first().map(String::as_str) == Some("ratios") && args.len() >= 3 {
@@ -155,13 +164,19 @@ fn main() {
             ("f32", "n3m1") => ratios::<f32, 3, 1>(&models::ins().cast(), op, rounds),
             ("f32", "n6m3") => ratios::<f32, 6, 3>(&models::constant_velocity().cast(), op, rounds),
             ("f32", "n15m6") => ratios::<f32, 15, 6>(&models::gnss_ins().cast(), op, rounds),
+            ("f64", "n9m3") => ratios::<f64, 9, 3>(&scaling_model(), op, rounds),
+            ("f64", "n12m4") => ratios::<f64, 12, 4>(&scaling_model(), op, rounds),
+            ("f64", "n24m8") => ratios::<f64, 24, 8>(&scaling_model(), op, rounds),
             _ => panic!("unknown case"),
         }
         return;
     }
     // `cargo bench` runs every bench binary with `--bench`: nothing to do then.
     if !(4..=5).contains(&args.len()) {
-        eprintln!("usage: instructions IMPL f64|f32 n3m1|n6m3|n15m6 STEPS [both|predict|update]");
+        eprintln!(
+            "usage: instructions IMPL f64|f32 n3m1|n6m3|n15m6 STEPS [both|predict|update] \
+             (f64 also n9m3, n12m4, n24m8: the scaling series)"
+        );
         return;
     }
     let op = match args.get(4).map(String::as_str) {
@@ -179,6 +194,9 @@ fn main() {
         ("f32", "n3m1") => case::<f32, 3, 1>(imp, &models::ins().cast(), steps, op),
         ("f32", "n6m3") => case::<f32, 6, 3>(imp, &models::constant_velocity().cast(), steps, op),
         ("f32", "n15m6") => case::<f32, 15, 6>(imp, &models::gnss_ins().cast(), steps, op),
+        ("f64", "n9m3") => case::<f64, 9, 3>(imp, &scaling_model(), steps, op),
+        ("f64", "n12m4") => case::<f64, 12, 4>(imp, &scaling_model(), steps, op),
+        ("f64", "n24m8") => case::<f64, 24, 8>(imp, &scaling_model(), steps, op),
         _ => panic!("unknown case {ty} {shape}"),
     }
 }

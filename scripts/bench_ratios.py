@@ -14,12 +14,19 @@ for estim with its H declared a selector (`estim-selector`) against the baseline
 adskalman, the
 scaling series with estim/baseline, and the whole-run throughput in samples per second.
 Ratios are what a noisy machine preserves: compare within one run.
+
+Given several criterion directories (copies of `target/criterion` after separate runs),
+it prints per case the median over the runs of the medians, and the median over the
+runs of each run's ratio, so that one run's noise spike does not make the table:
+
+    python3 scripts/bench_ratios.py run1/criterion run2/criterion run3/criterion
 """
 
 import argparse
 import json
 import os
 import re
+import statistics
 import sys
 from pathlib import Path
 
@@ -59,12 +66,6 @@ def fmt_time(ns):
     return f"{ns / 1e6:.2f} ms"
 
 
-def fmt_ratio(a, b):
-    if a is None or b is None:
-        return "—"
-    return f"{a / b:.2f}"
-
-
 def size_key(value):
     m = re.match(r"n(\d+)m(\d+)", value or "")
     return (int(m.group(1)), int(m.group(2))) if m else (int(value or 0), 0)
@@ -85,17 +86,25 @@ def table(header, rows, markdown):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("dir", nargs="?", help="criterion output directory")
+    ap.add_argument("dir", nargs="*", help="criterion output directories (one run each)")
     ap.add_argument("--markdown", action="store_true", help="print Markdown tables")
     args = ap.parse_args()
-    root = criterion_dir(args.dir)
-    if not root.is_dir():
-        sys.exit(f"no criterion output at {root}: run `cargo bench --bench estim` first")
-    data = load(root)
+    roots = [criterion_dir(d) for d in args.dir] or [criterion_dir(None)]
+    for root in roots:
+        if not root.is_dir():
+            sys.exit(f"no criterion output at {root}: run `cargo bench --bench estim` first")
+    runs = [load(root) for root in roots]
+    data = runs[0]
 
     def median(group, function, value):
-        hit = data.get((group, function, value))
-        return hit[0] if hit else None
+        hits = [r[(group, function, value)][0] for r in runs if (group, function, value) in r]
+        return statistics.median(hits) if hits else None
+
+    def fmt_ratio(f, g, group, value):
+        """The median over runs of the ratio f/g of one run's medians."""
+        key_f, key_g = (group, f, value), (group, g, value)
+        ratios = [r[key_f][0] / r[key_g][0] for r in runs if key_f in r and key_g in r]
+        return f"{statistics.median(ratios):.2f}" if ratios else "—"
 
     # The per-case comparison.
     cases = sorted(
@@ -110,8 +119,8 @@ def main():
         rows.append(
             [op, ty, f"({n}, {m})"]
             + [fmt_time(t[i]) for i in IMPLS]
-            + [fmt_ratio(t["estim"], t["baseline"]), fmt_ratio(t["estim"], t["adskalman"]), fmt_ratio(t["estim"], t["multicalc"]),
-               fmt_ratio(t["estim-selector"], t["baseline"]), fmt_ratio(t["estim-selector"], t["adskalman"])]
+            + [fmt_ratio(f, g, group, value) for f, g in [("estim", "baseline"), ("estim", "adskalman"), ("estim", "multicalc"),
+                                                          ("estim-selector", "baseline"), ("estim-selector", "adskalman")]]
         )
     if rows:
         table(
@@ -127,15 +136,16 @@ def main():
     for group, value in scaling:
         e, b = median(group, "estim", value), median(group, "baseline", value)
         n = int(value)
-        rows.append([group, f"({n}, {-(-n // 3)})", fmt_time(e), fmt_time(b), fmt_ratio(e, b)])
+        rows.append([group, f"({n}, {-(-n // 3)})", fmt_time(e), fmt_time(b), fmt_ratio("estim", "baseline", group, value)])
     if rows:
         table(["series", "(n, m)", "estim", "baseline", "estim/baseline"], rows, args.markdown)
 
     # The whole run.
     rows = []
-    for (group, function, value), (ns, meta) in sorted(data.items(), key=lambda kv: kv[0]):
+    for (group, function, value), (_, meta) in sorted(data.items(), key=lambda kv: kv[0]):
         if not group.startswith("ins-run"):
             continue
+        ns = median(group, function, value)
         tp = meta.get("throughput") or {}
         elements = tp.get("Elements")
         rate = f"{elements / (ns * 1e-9):,.0f}" if elements else "—"

@@ -6,6 +6,9 @@ of each run's median ratios, and their range.
     cargo bench --bench instructions --no-run
     python3 scripts/interleaved.py [--runs 15] [--case f64/n3m1,...] [--op both|predict|update]
 
+Cases: f64|f32 × n3m1, n6m3, n15m6, and f64/n9m3, f64/n12m4, f64/n24m8 (the random models
+of the scaling series, which have no selector subject).
+
 One run of `instructions ratios TYPE CASE` alternates estim, estim-selector, the
 hand-written baseline and adskalman for 41 rounds and prints the medians; interleaving
 cancels the machine's slow drifts. Separate processes differ more than rounds do (memory
@@ -42,8 +45,11 @@ def main():
             out = subprocess.run([exe, "ratios", ty, shape, args.op], check=True,
                                  capture_output=True, text=True).stdout
             for f in FIELDS:
-                got[f].append(float(re.search(re.escape(f) + r" ([0-9.]+)", out).group(1)))
-        cells = "".join(f"{statistics.median(v):>10.3f} [{min(v):.3f}-{max(v):.3f}]" for v in got.values())
+                hit = re.search(re.escape(f) + r" ([0-9.]+)", out)
+                if hit:  # the scaling models have no selector subject
+                    got[f].append(float(hit.group(1)))
+        cells = "".join(f"{statistics.median(v):>10.3f} [{min(v):.3f}-{max(v):.3f}]" if v else f"{'—':>26}"
+                        for v in got.values())
         print(f"{case:<12}{cells}")
 
 
