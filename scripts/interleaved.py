@@ -14,7 +14,8 @@ hand-written baseline and adskalman for 41 rounds and prints the medians; interl
 cancels the machine's slow drifts. Separate processes differ more than rounds do (memory
 placement changes with address-space randomization, and with it how loads meet earlier
 stores), so a difference between two builds is only believable when it exceeds the
-run-to-run range this prints. A development aid: criterion remains the measure reported.
+run-to-run range this prints. The times printed are the medians over runs of each run's
+median time per step.
 """
 
 import argparse
@@ -28,6 +29,11 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from instructions import CASES, binary  # noqa: E402
 
 FIELDS = ["estim/baseline", "estim/adskalman", "selector/baseline", "selector/adskalman"]
+TIMES = ["estim", "estim-selector", "baseline", "adskalman"]
+
+
+def fmt_ns(ns):
+    return f"{ns:.1f} ns" if ns < 1e3 else f"{ns / 1e3:.2f} µs"
 
 
 def main():
@@ -37,10 +43,11 @@ def main():
     ap.add_argument("--op", default="both", choices=["both", "predict", "update"])
     args = ap.parse_args()
     exe = binary()
-    print(f"{'case':<12}" + "".join(f"{f:>26}" for f in FIELDS))
+    print(f"{'case':<12}" + "".join(f"{f:>26}" for f in FIELDS) + "".join(f"{t:>16}" for t in TIMES))
     for case in args.case.split(","):
         ty, shape = case.split("/")
         got = {f: [] for f in FIELDS}
+        ns = {t: [] for t in TIMES}
         for _ in range(args.runs):
             out = subprocess.run([exe, "ratios", ty, shape, args.op], check=True,
                                  capture_output=True, text=True).stdout
@@ -48,9 +55,14 @@ def main():
                 hit = re.search(re.escape(f) + r" ([0-9.]+)", out)
                 if hit:  # the scaling models have no selector subject
                     got[f].append(float(hit.group(1)))
+            for t in TIMES:
+                hit = re.search(r"(?:^|  )" + re.escape(t) + r" ([0-9.]+) ns", out)
+                if hit and hit.group(1) != "NaN":
+                    ns[t].append(float(hit.group(1)))
         cells = "".join(f"{statistics.median(v):>10.3f} [{min(v):.3f}-{max(v):.3f}]" if v else f"{'—':>26}"
                         for v in got.values())
-        print(f"{case:<12}{cells}")
+        times = "".join(f"{fmt_ns(statistics.median(v)):>16}" if v else f"{'—':>16}" for v in ns.values())
+        print(f"{case:<12}{cells}{times}")
 
 
 if __name__ == "__main__":
