@@ -755,3 +755,111 @@ fn selector_refuses_a_singular_s_like_the_dense_update() {
     assert!((a.covariance() - b.covariance()).abs().max() < 1e-15);
     assert!((a.state() - b.state()).abs().max() < 1e-15);
 }
+
+/// A pseudo-random number in [−1, 1) from a 64-bit LCG (deterministic, no dependency).
+fn lcg(state: &mut u64) -> f64 {
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+}
+
+/// The predict of a Φ whose last rows are zero off the diagonal (found by
+/// `DiscreteLinearSystem::new`, used from n = 9) equals the dense predict of the same model
+/// declared without the structure, to a few ε over 200 predict + update steps, in f64 and
+/// f32, for tails of 1, 6, 11 and N rows; `predict_step` agrees bit for bit with `predict`.
+#[test]
+fn a_diagonal_tail_predicts_as_the_dense_model() {
+    struct Dense<T: Real, const N: usize>(SMatrix<T, N, N>, SMatrix<T, N, N>);
+    impl<T: Real, const N: usize> ProcessModel<T, N> for Dense<T, N> {
+        fn discrete_step(
+            &self,
+            x: &SVector<T, N>,
+            _step: Step<T>,
+        ) -> Result<DiscreteStep<T, N>, Error> {
+            Ok(DiscreteStep {
+                state: self.0 * x,
+                transition_matrix: self.0,
+                process_noise: self.1,
+            })
+        }
+    }
+    fn case<T: Real, const N: usize>(tail: usize, seed: u64, tol: f64) {
+        let mut rng = seed;
+        let head = N - tail;
+        let phi = SMatrix::<f64, N, N>::from_fn(|i, k| {
+            let v = lcg(&mut rng);
+            match (i < head, i == k) {
+                (_, true) => 0.95 + 0.04 * v,
+                (true, false) => 0.3 * v / (N as f64).sqrt(),
+                (false, false) => 0.0,
+            }
+        });
+        let b = SMatrix::<f64, N, N>::from_fn(|_, _| lcg(&mut rng));
+        let q = b * b.transpose() * 1e-3 + SMatrix::identity() * 1e-4;
+        let h = SMatrix::<f64, 3, N>::from_fn(|_, _| lcg(&mut rng));
+        let r = SMatrix::<f64, 3, 3>::identity() * 0.5;
+        let cast = |m: f64| T::lit(m);
+        let (phi_t, q_t) = (phi.map(cast), q.map(cast));
+        let declared = (
+            DiscreteLinearSystem::new(phi_t).unwrap(),
+            DiscreteNoise::new(q_t).unwrap(),
+        );
+        assert_eq!(declared.0.diagonal_tail(), tail);
+        assert_eq!(ProcessModel::diagonal_tail(&declared), tail);
+        let dense = Dense(phi_t, q_t);
+        assert_eq!(ProcessModel::diagonal_tail(&dense), 0);
+        let sensor = LinearMeasurement::new(h.map(cast), r.map(cast)).unwrap();
+        let p0 = SMatrix::<T, N, N>::identity();
+        let x0 = SVector::<T, N>::from_fn(|_, _| cast(lcg(&mut rng)));
+        let mut a = KalmanFilter::new(Estimate::new(x0, p0).unwrap());
+        let mut b = a;
+        let mut c = a;
+        for _ in 0..200 {
+            a.predict(&declared, T::lit(0.1)).unwrap();
+            c.predict_step(&declared, T::lit(0.1)).unwrap();
+            b.predict(&dense, T::lit(0.1)).unwrap();
+            assert_eq!(bits(&a), bits(&c));
+            let z = SVector::<T, 3>::from_fn(|_, _| cast(lcg(&mut rng)));
+            a.update(&sensor, &z).unwrap();
+            c.update(&sensor, &z).unwrap();
+            b.update(&sensor, &z).unwrap();
+        }
+        let scale = b.covariance().amax().to_f64();
+        let dp = (a.covariance() - b.covariance()).amax().to_f64();
+        let dx = (a.state() - b.state()).amax().to_f64();
+        let xs = b.state().amax().to_f64().max(1.0);
+        assert!(
+            dp <= tol * scale,
+            "N = {N}, tail {tail}: ΔP {dp:e} of {scale:e}"
+        );
+        assert!(dx <= tol * xs, "N = {N}, tail {tail}: Δx {dx:e} of {xs:e}");
+    }
+    for (tail, seed) in [(1, 1), (6, 2), (11, 3), (15, 4)] {
+        case::<f64, 15>(tail, seed, 1e-13);
+        case::<f32, 15>(tail, seed, 2e-5);
+    }
+    case::<f64, 9>(3, 5, 1e-13);
+    case::<f64, 24>(8, 6, 1e-13);
+}
+
+/// A predict through the diagonal-tail path that overflows is refused and leaves the
+/// filter bit for bit as it was.
+#[test]
+fn a_diagonal_tail_predict_that_overflows_is_refused() {
+    let mut phi = SMatrix::<f64, 12, 12>::identity() * 2.0;
+    phi[(0, 1)] = 0.5;
+    let process = (
+        DiscreteLinearSystem::new(phi).unwrap(),
+        DiscreteNoise::new(SMatrix::<f64, 12, 12>::identity()).unwrap(),
+    );
+    assert_eq!(process.0.diagonal_tail(), 11);
+    let p = SMatrix::<f64, 12, 12>::identity() * 1e308;
+    let mut kf = KalmanFilter::new(Estimate::new(SVector::zeros(), p).unwrap());
+    let before = bits(&kf);
+    assert!(matches!(
+        kf.predict(&process, 1.0),
+        Err(Error::NonFiniteResult { .. })
+    ));
+    assert_eq!(bits(&kf), before);
+}

@@ -2,7 +2,7 @@
 
 use crate::linalg::{
     Ldlt, ensure_finite, entry_sum, first_non_finite, is_finite, mirror_lower, mirror_upper,
-    product_columns, product_columns_checked,
+    product_columns, product_columns_checked, product_columns_within,
 };
 use crate::{DiscreteStep, Error, Estimate, MeasurementModel, ProcessModel, Quantity, Real, Step};
 use nalgebra::{SMatrix, SVector};
@@ -222,7 +222,11 @@ fn propagate_covariance<T: Real, const N: usize>(
     phi: &SMatrix<T, N, N>,
     p: &mut SMatrix<T, N, N>,
     q: &SMatrix<T, N, N>,
+    tail: usize,
 ) -> Result<(), Error> {
+    if N >= TAIL_MIN && tail > 0 {
+        return propagate_with_tail(state, phi, p, q, tail.min(N));
+    }
     // For a small P a copy (registers); for a large one only its diagonal.
     let prior = if N <= SMALL { *p } else { SMatrix::zeros() };
     let diagonal = p.diagonal();
@@ -260,6 +264,87 @@ fn propagate_covariance<T: Real, const N: usize>(
     if N > SMALL {
         mirror_lower(p);
     }
+    Ok(())
+}
+
+/// The state dimension from which a predict uses a declared diagonal tail of $\Phi$
+/// ([`SystemModel::diagonal_tail`](crate::SystemModel::diagonal_tail)): measured faster at
+/// n = 15 (f64 (15, 6) GNSS/INS, tail 6: about 6 % off the step) and slower at n = 6 (tail
+/// 3), where the rows it skips are few and the products it replaces are short.
+const TAIL_MIN: usize = 9;
+
+/// [`propagate_covariance`] for a $\Phi$ whose last `tail` rows are zero off the diagonal
+/// (`0 < tail ≤ N`), with the same result: the products that only add exact zeros are
+/// skipped. With `head = N − tail`:
+///
+/// - $A = \Phi P$: rows $i <$ `head` by the product kernel (a row block that straddles
+///   `head` whole), rows $i \ge$ `head` as $A_{ij} = \Phi_{ii} P_{ij}$;
+/// - $P^- = A \Phi^\mathsf{T} + Q_d$, lower triangle: columns $j <$ `head` by the kernel,
+///   columns $j \ge$ `head` as $P^-\_{ij} = A_{ij} \Phi_{jj} + Q_{ij}$.
+///
+/// The guard, the refusal and the restore are those of [`propagate_covariance`] for a large
+/// $P$: the lower triangle written in place, its entries summed as they are made, the upper
+/// triangle and the saved diagonal holding $P$ until the check passes.
+#[inline(always)]
+fn propagate_with_tail<T: Real, const N: usize>(
+    state: &SVector<T, N>,
+    phi: &SMatrix<T, N, N>,
+    p: &mut SMatrix<T, N, N>,
+    q: &SMatrix<T, N, N>,
+    tail: usize,
+) -> Result<(), Error> {
+    let head = N - tail;
+    let diagonal = p.diagonal();
+    // A = ΦP: the head rows by the kernel, the tail rows A_ij = Φ_ii P_ij.
+    let mut a = SMatrix::<T, N, N>::zeros();
+    product_columns_within::<T, N, N, N>(
+        phi,
+        |k, j| p[(k, j)],
+        false,
+        head,
+        N,
+        |i, j, v| {
+            a[(i, j)] = v;
+            -T::zero()
+        },
+    );
+    for j in 0..N {
+        for i in head..N {
+            a[(i, j)] = phi[(i, i)] * p[(i, j)];
+        }
+    }
+    // P⁻ = AΦᵀ + Q, lower triangle: the head columns by the kernel, the tail columns
+    // P⁻_ij = A_ij Φ_jj + Q_ij.
+    let mut check = product_columns_within::<T, N, N, N>(
+        &a,
+        |k, j| phi[(j, k)],
+        true,
+        N,
+        head,
+        |i, j, v| {
+            if i >= j {
+                let entry = v + q[(i, j)];
+                p[(i, j)] = entry;
+                entry
+            } else {
+                -T::zero()
+            }
+        },
+    );
+    for j in head..N {
+        for i in j..N {
+            let entry = a[(i, j)] * phi[(j, j)] + q[(i, j)];
+            p[(i, j)] = entry;
+            check += entry;
+        }
+    }
+    if !is_finite(check + entry_sum(state))
+        && let Some(quantity) = refusal(state, T::zero(), p)
+    {
+        restore_from_lower_written(p, &diagonal);
+        return Err(Error::NonFiniteResult { quantity });
+    }
+    mirror_lower(p);
     Ok(())
 }
 
@@ -447,12 +532,13 @@ impl<T: Real, const N: usize> KalmanFilter<T, N> {
         dt: T,
     ) -> Result<(), Error> {
         let step = Step::new(self.time, dt)?;
+        let tail = process.diagonal_tail();
         let x = self.estimate.state;
         let estimate = &mut self.estimate;
         // The new state is committed where it is lent, once P⁻ is accepted: returned through
         // the nested results it would be copied twice on the stack.
         process.with_discrete_step(&x, step, |state, phi, q| {
-            propagate_covariance(state, phi, &mut estimate.covariance, q)?;
+            propagate_covariance(state, phi, &mut estimate.covariance, q, tail)?;
             estimate.state = *state;
             Ok(())
         })??;
@@ -478,6 +564,7 @@ impl<T: Real, const N: usize> KalmanFilter<T, N> {
             &d.transition_matrix,
             &mut self.estimate.covariance,
             &d.process_noise,
+            process.diagonal_tail(),
         )?;
         self.estimate.state = d.state;
         self.time += dt;

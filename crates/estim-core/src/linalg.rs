@@ -26,9 +26,9 @@ pub fn first_non_finite<T: Real, const R: usize, const C: usize>(
 /// `Ok` if every entry of `a` is finite, else [`Error::NonFinite`] naming `quantity` and
 /// the first non-finite entry.
 ///
-/// The test is one sum of the entries ([`entry_sum`]) and one branch; only a sum that is
-/// not finite (an entry that is not, or an overflow of finite ones) has the entries looked
-/// at one by one, off the hot path.
+/// The test is one sum of the entries and one branch; only a sum that is not finite (an
+/// entry that is not, or an overflow of finite ones) has the entries looked at one by one,
+/// off the hot path.
 #[inline]
 pub fn ensure_finite<T: Real, const R: usize, const C: usize>(
     a: &SMatrix<T, R, C>,
@@ -181,7 +181,7 @@ pub(crate) fn product_columns<T: Real, const R: usize, const K: usize, const C: 
     lower: bool,
     mut out: impl FnMut(usize, usize, T),
 ) {
-    columns::<T, R, K, C, false>(a, &b, lower, |i, j, s| {
+    columns::<T, R, K, C, false>(a, &b, lower, R, C, |i, j, s| {
         out(i, j, s);
         -T::zero()
     });
@@ -201,7 +201,22 @@ pub(crate) fn product_columns_checked<T: Real, const R: usize, const K: usize, c
     lower: bool,
     out: impl FnMut(usize, usize, T) -> T,
 ) -> T {
-    columns::<T, R, K, C, true>(a, &b, lower, out)
+    columns::<T, R, K, C, true>(a, &b, lower, R, C, out)
+}
+
+/// [`product_columns_checked`] for the rows below `rows` and the columns below `cols`
+/// only: the row blocks that start at or after `rows`, and the columns from `cols`, are
+/// not computed (a block straddling `rows` is, whole).
+#[inline(always)]
+pub(crate) fn product_columns_within<T: Real, const R: usize, const K: usize, const C: usize>(
+    a: &SMatrix<T, R, K>,
+    b: impl Fn(usize, usize) -> T,
+    lower: bool,
+    rows: usize,
+    cols: usize,
+    out: impl FnMut(usize, usize, T) -> T,
+) -> T {
+    columns::<T, R, K, C, true>(a, &b, lower, rows, cols, out)
 }
 
 /// The kernel behind [`product_columns`] and [`product_columns_checked`] (`CHECK`: sum the
@@ -211,6 +226,8 @@ fn columns<T: Real, const R: usize, const K: usize, const C: usize, const CHECK:
     a: &SMatrix<T, R, K>,
     b: &impl Fn(usize, usize) -> T,
     lower: bool,
+    rows: usize,
+    cols: usize,
     mut out: impl FnMut(usize, usize, T) -> T,
 ) -> T {
     let block = block_rows::<T>();
@@ -227,14 +244,14 @@ fn columns<T: Real, const R: usize, const K: usize, const C: usize, const CHECK:
             }
         }
     };
-    for j in 0..C {
+    for j in 0..C.min(cols) {
         let mut b0 = if lower { j / block } else { 0 };
-        while b0 < full {
+        while b0 < full && b0 * block < rows {
             let r0 = b0 * block;
             emit(r0, block, j, &block_sums::<T, R, K>(a, b, j, r0, block));
             b0 += 1;
         }
-        if rem > 0 {
+        if rem > 0 && full * block < rows {
             let r0 = full * block;
             emit(r0, rem, j, &block_sums::<T, R, K>(a, b, j, r0, rem));
         }

@@ -116,6 +116,19 @@ pub trait SystemModel<T: Real, const N: usize> {
     fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
         None
     }
+
+    /// The number $d$ of last rows of $\Phi$ that are zero off the diagonal
+    /// ($\Phi_{ik} = 0$ for $i \ge N - d$, $k \ne i$): the first-order Gauss–Markov states
+    /// of an aided-INS error model or of a coloured-noise augmentation, each driven only by
+    /// itself. A filter's predict then skips the products of those rows and columns that
+    /// only add exact zeros (same result, less work; from n = 9 up). 0, the default, declares
+    /// nothing. A model that declares $d$ must return such a Jacobian at every `x` and
+    /// `step`; for a [`Continuous`] model it has no use. [`DiscreteLinearSystem`] finds its
+    /// own tail when it is made.
+    #[inline]
+    fn diagonal_tail(&self) -> usize {
+        0
+    }
 }
 
 /// The process noise of an `N`-state system.
@@ -249,6 +262,16 @@ pub trait ProcessModel<T: Real, const N: usize> {
         let d = self.discrete_step(x, step)?;
         Ok(apply(&d.state, &d.transition_matrix, &d.process_noise))
     }
+
+    /// The number of last rows of every $\Phi$ this model hands to
+    /// [`with_discrete_step`](Self::with_discrete_step)'s `apply` and returns from
+    /// [`discrete_step`](Self::discrete_step) that are zero off the diagonal (see
+    /// [`SystemModel::diagonal_tail`]); 0, the default, declares nothing. A discrete pair
+    /// `(S, Q)` declares its system's.
+    #[inline]
+    fn diagonal_tail(&self) -> usize {
+        0
+    }
 }
 
 impl<T: Real, const N: usize, S, Q> ProcessModel<T, N> for (S, Q)
@@ -282,6 +305,11 @@ where
             },
         )
     }
+
+    #[inline]
+    fn diagonal_tail(&self) -> usize {
+        self.0.diagonal_tail()
+    }
 }
 
 impl<T: Real, const N: usize, P: ProcessModel<T, N> + ?Sized> ProcessModel<T, N> for &P {
@@ -299,6 +327,11 @@ impl<T: Real, const N: usize, P: ProcessModel<T, N> + ?Sized> ProcessModel<T, N>
     ) -> Result<R, Error> {
         (**self).with_discrete_step(x, step, apply)
     }
+
+    #[inline]
+    fn diagonal_tail(&self) -> usize {
+        (**self).diagonal_tail()
+    }
 }
 
 impl<T: Real, const N: usize, S: SystemModel<T, N> + ?Sized> SystemModel<T, N> for &S {
@@ -314,6 +347,10 @@ impl<T: Real, const N: usize, S: SystemModel<T, N> + ?Sized> SystemModel<T, N> f
     #[inline]
     fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
         (**self).constant_jacobian()
+    }
+    #[inline]
+    fn diagonal_tail(&self) -> usize {
+        (**self).diagonal_tail()
     }
 }
 
@@ -363,20 +400,30 @@ impl<T: Real, const N: usize, const M: usize, H: MeasurementModel<T, N, M> + ?Si
 }
 
 /// A linear time-invariant discrete system $x_{k+1} = \Phi x_k$ (SPEC.md §1 eq. \[4\]).
+///
+/// It declares the rows of $\Phi$ that are zero off the diagonal at its end
+/// ([`SystemModel::diagonal_tail`]), found when it is made.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DiscreteLinearSystem<T: Real, const N: usize> {
     phi: SMatrix<T, N, N>,
+    tail: usize,
 }
 
 impl<T: Real, const N: usize> DiscreteLinearSystem<T, N> {
-    /// A system with transition matrix $\Phi$.
+    /// A system with transition matrix $\Phi$. Its diagonal tail is the number of last rows
+    /// of $\Phi$ whose off-diagonal entries are all exactly zero.
     ///
     /// # Errors
     /// [`Error::NonFinite`] if $\Phi$ has a non-finite entry.
     pub fn new(transition_matrix: SMatrix<T, N, N>) -> Result<Self, Error> {
         ensure_finite(&transition_matrix, Quantity::TransitionMatrix)?;
+        let tail = (0..N)
+            .rev()
+            .take_while(|&i| (0..N).all(|k| k == i || transition_matrix[(i, k)] == T::zero()))
+            .count();
         Ok(Self {
             phi: transition_matrix,
+            tail,
         })
     }
 
@@ -399,6 +446,10 @@ impl<T: Real, const N: usize> SystemModel<T, N> for DiscreteLinearSystem<T, N> {
     #[inline]
     fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
         Some(&self.phi)
+    }
+    #[inline]
+    fn diagonal_tail(&self) -> usize {
+        self.tail
     }
 }
 
