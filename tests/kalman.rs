@@ -765,9 +765,11 @@ fn lcg(state: &mut u64) -> f64 {
 }
 
 /// The predict of a Φ whose last rows are zero off the diagonal (found by
-/// `DiscreteLinearSystem::new`, used from n = 9) equals the dense predict of the same model
-/// declared without the structure, to a few ε over 200 predict + update steps, in f64 and
-/// f32, for tails of 1, 6, 11 and N rows; `predict_step` agrees bit for bit with `predict`.
+/// `DiscreteLinearSystem::new`; used from n = 9 where whole row blocks can be skipped, so
+/// some of these tails take the structured path and some the dense one) equals the dense
+/// predict of the same model declared without the structure, to a few ε over 200
+/// predict + update steps, in f64 and f32, for tails of 1, 6, 11 and N rows;
+/// `predict_step` agrees bit for bit with `predict`.
 #[test]
 fn a_diagonal_tail_predicts_as_the_dense_model() {
     struct Dense<T: Real, const N: usize>(SMatrix<T, N, N>, SMatrix<T, N, N>);

@@ -2,7 +2,7 @@
 
 use crate::linalg::{
     Ldlt, ensure_finite, entry_sum, first_non_finite, is_finite, mirror_lower, mirror_upper,
-    product_columns, product_columns_checked, product_columns_within,
+    product_columns, product_columns_checked, product_columns_within, skips_row_blocks,
 };
 use crate::{DiscreteStep, Error, Estimate, MeasurementModel, ProcessModel, Quantity, Real, Step};
 use nalgebra::{SMatrix, SVector};
@@ -224,7 +224,9 @@ fn propagate_covariance<T: Real, const N: usize>(
     q: &SMatrix<T, N, N>,
     tail: usize,
 ) -> Result<(), Error> {
-    if N >= TAIL_MIN && tail > 0 {
+    // The tail pays where the product kernel can skip whole row blocks of ΦP (with
+    // eight-row `f32` blocks, the 6-row tail of n = 15 cannot be).
+    if N >= TAIL_MIN && tail > 0 && skips_row_blocks::<T>(N, N - tail.min(N)) {
         return propagate_with_tail(state, phi, p, q, tail.min(N));
     }
     // For a small P a copy (registers); for a large one only its diagonal.

@@ -166,6 +166,14 @@ fn block_rows<T>() -> usize {
     (32 / core::mem::size_of::<T>()).clamp(1, MAX_BLOCK)
 }
 
+/// Whether [`product_columns_within`] limited to the rows below `rows` skips any row block
+/// of a result of `total` rows (whether a block starts at or after `rows`).
+#[inline(always)]
+pub(crate) fn skips_row_blocks<T>(total: usize, rows: usize) -> bool {
+    let block = block_rows::<T>();
+    rows.div_ceil(block) * block < total
+}
+
 /// The product kernel of the filters: for every column `j < C` of a result, the sums
 /// $s_{ij} = \sum_k a_{ik}\, b(k, j)$, handed to `out(i, j, s_ij)`, for all rows `i`, or,
 /// with `lower`, for the rows of the blocks of [`block_rows`] rows that hold rows `i ≥ j`
