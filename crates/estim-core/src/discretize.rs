@@ -227,7 +227,7 @@ impl<T: Real> Discretizer<T> for Trapezoid {
 /// so $\Phi = e^{F dt}$ is the transpose of the lower-right block and
 /// $Q_d = \int_0^{dt} e^{Fs}\\,W\\,e^{F^\mathsf{T}s}\\,ds$ is $\Phi$ times the upper-right
 /// block, then symmetrized, $Q_d \leftarrow \tfrac12(Q_d + Q_d^\mathsf{T})$. The $2n\times2n$
-/// exponential is [`expm_block_upper_triangular`](crate::expm_block_upper_triangular) (Padé
+/// exponential is [`expm_block_upper_triangular`] (Padé
 /// with scaling and squaring, Higham 2005) on $n\times n$ blocks: no $2n$ anywhere.
 ///
 /// When $\lVert F\\,dt\rVert$ is large the exponential is taken over $h = dt/2^k$, the
