@@ -767,7 +767,7 @@ fn lcg(state: &mut u64) -> f64 {
 /// The predict of a Φ whose last rows are zero off the diagonal (found by
 /// `DiscreteLinearSystem::new`; used from n = 9 where whole row blocks can be skipped, so
 /// some of these tails take the structured path and some the dense one) equals the dense
-/// predict of the same model declared without the structure, to a few ε over 200
+/// predict of the same model declared without the structure, exactly, over 200
 /// predict + update steps, in f64 and f32, for tails of 1, 6, 11 and N rows;
 /// `predict_step` agrees bit for bit with `predict`.
 #[test]
@@ -786,7 +786,7 @@ fn a_diagonal_tail_predicts_as_the_dense_model() {
             })
         }
     }
-    fn case<T: Real, const N: usize>(tail: usize, seed: u64, tol: f64) {
+    fn case<T: Real, const N: usize>(tail: usize, seed: u64) {
         let mut rng = seed;
         let head = N - tail;
         let phi = SMatrix::<f64, N, N>::from_fn(|i, k| {
@@ -822,27 +822,23 @@ fn a_diagonal_tail_predicts_as_the_dense_model() {
             c.predict_step(&declared, T::lit(0.1)).unwrap();
             b.predict(&dense, T::lit(0.1)).unwrap();
             assert_eq!(bits(&a), bits(&c));
+            // Equal, not close: both sum every product in the same order (k ascending,
+            // from the first), and the skipped terms are exact zeros (0 · finite), which
+            // leave a sum unchanged (up to the sign of a zero, which `==` ignores).
+            assert_eq!(a.covariance(), b.covariance(), "N = {N}, tail {tail}");
+            assert_eq!(a.state(), b.state(), "N = {N}, tail {tail}");
             let z = SVector::<T, 3>::from_fn(|_, _| cast(lcg(&mut rng)));
             a.update(&sensor, &z).unwrap();
             c.update(&sensor, &z).unwrap();
             b.update(&sensor, &z).unwrap();
         }
-        let scale = b.covariance().amax().to_f64();
-        let dp = (a.covariance() - b.covariance()).amax().to_f64();
-        let dx = (a.state() - b.state()).amax().to_f64();
-        let xs = b.state().amax().to_f64().max(1.0);
-        assert!(
-            dp <= tol * scale,
-            "N = {N}, tail {tail}: ΔP {dp:e} of {scale:e}"
-        );
-        assert!(dx <= tol * xs, "N = {N}, tail {tail}: Δx {dx:e} of {xs:e}");
     }
     for (tail, seed) in [(1, 1), (6, 2), (11, 3), (15, 4)] {
-        case::<f64, 15>(tail, seed, 1e-13);
-        case::<f32, 15>(tail, seed, 2e-5);
+        case::<f64, 15>(tail, seed);
+        case::<f32, 15>(tail, seed);
     }
-    case::<f64, 9>(3, 5, 1e-13);
-    case::<f64, 24>(8, 6, 1e-13);
+    case::<f64, 9>(3, 5);
+    case::<f64, 24>(8, 6);
 }
 
 /// A predict through the diagonal-tail path that overflows is refused and leaves the

@@ -186,13 +186,7 @@ fn update_in_place<T: Real, const N: usize, const M: usize>(
             }
         },
     );
-    if !is_finite(check + entry_sum(&x_new) + nis)
-        && let Some(quantity) = refusal(&x_new, nis, p)
-    {
-        restore_from_lower_written(p, &diagonal);
-        return Err(Error::NonFiniteResult { quantity });
-    }
-    mirror_lower(p);
+    accept_lower_written(&x_new, nis, p, &diagonal, check)?;
     *x = x_new;
     Ok((
         k,
@@ -226,8 +220,9 @@ fn propagate_covariance<T: Real, const N: usize>(
 ) -> Result<(), Error> {
     // The tail pays where the product kernel can skip whole row blocks of ΦP (with
     // eight-row `f32` blocks, the 6-row tail of n = 15 cannot be).
-    if N >= TAIL_MIN && tail > 0 && skips_row_blocks::<T>(N, N - tail.min(N)) {
-        return propagate_with_tail(state, phi, p, q, tail.min(N));
+    let tail = tail.min(N);
+    if N >= TAIL_MIN && tail > 0 && skips_row_blocks::<T>(N, N - tail) {
+        return propagate_with_tail(state, phi, p, q, tail);
     }
     // For a small P a copy (registers); for a large one only its diagonal.
     let prior = if N <= SMALL { *p } else { SMatrix::zeros() };
@@ -240,32 +235,59 @@ fn propagate_covariance<T: Real, const N: usize>(
         &a,
         |k, j| phi[(j, k)],
         true,
-        |i, j, v| {
-            if i >= j {
-                let entry = v + q[(i, j)];
-                p[(i, j)] = entry;
-                entry
-            } else {
-                -T::zero()
-            }
-        },
+        |i, j, v| write_lower(p, q, i, j, v),
     );
-    if N <= SMALL {
-        mirror_lower(p);
+    if N > SMALL {
+        return accept_lower_written(state, -T::zero(), p, &diagonal, check);
     }
+    mirror_lower(p);
     if !is_finite(check + entry_sum(state))
         && let Some(quantity) = refusal(state, T::zero(), p)
     {
-        if N <= SMALL {
-            *p = prior;
-        } else {
-            restore_from_lower_written(p, &diagonal);
-        }
+        *p = prior;
         return Err(Error::NonFiniteResult { quantity });
     }
-    if N > SMALL {
-        mirror_lower(p);
+    Ok(())
+}
+
+/// Stores $P^-\_{ij} = v + Q_{ij}$ for $i \ge j$ and returns it for the guard; −0 (nothing
+/// to the guard) above the diagonal, which is left as it was.
+#[inline(always)]
+fn write_lower<T: Real, const N: usize>(
+    p: &mut SMatrix<T, N, N>,
+    q: &SMatrix<T, N, N>,
+    i: usize,
+    j: usize,
+    v: T,
+) -> T {
+    if i >= j {
+        let entry = v + q[(i, j)];
+        p[(i, j)] = entry;
+        entry
+    } else {
+        -T::zero()
     }
+}
+
+/// The end of a predict or an update that wrote the new covariance's lower triangle into
+/// `p` (its upper triangle and `diagonal` still holding the old one) and summed it into
+/// `check`: one guard with the new `state` and the NIS (−0 for a predict, which adds
+/// nothing), then the refusal and restore, or the mirror.
+#[inline(always)]
+fn accept_lower_written<T: Real, const N: usize>(
+    state: &SVector<T, N>,
+    nis: T,
+    p: &mut SMatrix<T, N, N>,
+    diagonal: &SVector<T, N>,
+    check: T,
+) -> Result<(), Error> {
+    if !is_finite(check + entry_sum(state) + nis)
+        && let Some(quantity) = refusal(state, nis, p)
+    {
+        restore_from_lower_written(p, diagonal);
+        return Err(Error::NonFiniteResult { quantity });
+    }
+    mirror_lower(p);
     Ok(())
 }
 
@@ -323,31 +345,14 @@ fn propagate_with_tail<T: Real, const N: usize>(
         true,
         N,
         head,
-        |i, j, v| {
-            if i >= j {
-                let entry = v + q[(i, j)];
-                p[(i, j)] = entry;
-                entry
-            } else {
-                -T::zero()
-            }
-        },
+        |i, j, v| write_lower(p, q, i, j, v),
     );
     for j in head..N {
         for i in j..N {
-            let entry = a[(i, j)] * phi[(j, j)] + q[(i, j)];
-            p[(i, j)] = entry;
-            check += entry;
+            check += write_lower(p, q, i, j, a[(i, j)] * phi[(j, j)]);
         }
     }
-    if !is_finite(check + entry_sum(state))
-        && let Some(quantity) = refusal(state, T::zero(), p)
-    {
-        restore_from_lower_written(p, &diagonal);
-        return Err(Error::NonFiniteResult { quantity });
-    }
-    mirror_lower(p);
-    Ok(())
+    accept_lower_written(state, -T::zero(), p, &diagonal, check)
 }
 
 /// The error for a selector naming a state that does not exist (a user's
