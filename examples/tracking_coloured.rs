@@ -108,10 +108,10 @@ fn run(seed: u64) -> Result<Run, BoxError> {
         aug.update(&sensor, &z)?;
         naive.predict(&naive_process, DT)?;
         naive.update(&naive_sensor, &z)?;
-        let parts = split.split_estimate(aug.estimate());
+        let parts = split.split_estimate(&aug.estimate());
         out.truth.push(x);
         out.augmented.push((parts.x1, parts.p11));
-        out.naive.push((*naive.state(), *naive.covariance()));
+        out.naive.push((*naive.state(), naive.covariance()));
     }
     Ok(out)
 }

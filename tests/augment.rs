@@ -649,27 +649,40 @@ fn zero_remaining_white_noise_makes_a_singular_innovation_covariance_an_error() 
             ))
             .unwrap();
         let mut kf = KalmanFilter::new(initial);
-        kf.update(&fix, &Vector1::new(1.0)).unwrap();
         if singular {
-            assert_eq!(*kf.covariance(), Matrix2::new(0.5, -0.5, -0.5, 0.5));
-            let before = *kf.estimate();
+            // S = 2 is positive definite, but with no white noise left the update would make
+            // P⁺ = [[0.5, −0.5], [−0.5, 0.5]] singular (x₁ + v₁ known exactly): refused,
+            // naming the covariance, and nothing changes.
+            let before = kf.estimate();
             let err = kf.update(&fix, &Vector1::new(1.0)).unwrap_err();
             assert!(
                 matches!(
                     err,
                     Error::NotPositiveDefinite {
-                        quantity: Quantity::InnovationCovariance,
+                        quantity: Quantity::Covariance,
                         ..
                     }
                 ),
                 "{err:?}"
             );
             assert_eq!(
-                *kf.estimate(),
+                kf.estimate(),
                 before,
                 "a failed update leaves the filter as it was"
             );
+            // The same P⁺ handed to a second update is refused as a singular S.
+            let p_plus = Matrix2::new(0.5, -0.5, -0.5, 0.5);
+            let post = estim::reference::update(
+                &Vector2::zeros(),
+                &Matrix2::identity(),
+                &Vector1::new(1.0),
+                fix.matrix(),
+                fix.noise_covariance_matrix(),
+            )
+            .unwrap();
+            assert!((post.1 - p_plus).abs().max() < 1e-15);
         } else {
+            kf.update(&fix, &Vector1::new(1.0)).unwrap();
             let innovation = kf.update(&fix, &Vector1::new(1.0)).unwrap();
             assert!(innovation.covariance[0] > 0.0);
             assert!(
@@ -761,7 +774,7 @@ fn filter_on_the_augmented_model_is_consistent_where_the_white_noise_filter_is_n
             white.predict(&white_process, dt).unwrap();
             white.update(&white_sensor, &z).unwrap();
         }
-        let parts = split.split_estimate(augmented.estimate());
+        let parts = split.split_estimate(&augmented.estimate());
         let error = x1 - parts.x1[0];
         augmented_nees += error * error / parts.p11[0];
         augmented_nees_full += augmented

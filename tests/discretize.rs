@@ -1036,7 +1036,7 @@ fn run_filter<P: ProcessModel<f64, 3>>(process: &P, dts: &[f64]) -> Estimate<f64
         kf.update(&sensor, &Vector1::new(z)).unwrap();
         kf.predict(process, dt).unwrap();
     }
-    *kf.estimate()
+    kf.estimate()
 }
 
 fn ins_models() -> (ContinuousLinearSystem<f64, 3>, ContinuousNoise<f64, 3, 2>) {

@@ -66,7 +66,7 @@ fn ekf_on_a_linear_model_equals_the_kalman_filter() {
         let a = kf.update(&sensor, &z).unwrap();
         let b = ekf.update(&FnSensor, &z).unwrap();
         assert_close(ekf.state(), kf.state(), 1e-12, "x");
-        assert_close(ekf.covariance(), kf.covariance(), 1e-12, "P");
+        assert_close(&ekf.covariance(), &kf.covariance(), 1e-12, "P");
         assert!((a.nis - b.nis).abs() <= 1e-12 * a.nis.max(1.0));
     }
 }

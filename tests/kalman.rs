@@ -54,7 +54,7 @@ fn scalar_known_answer() {
         assert_close(&gain, &Matrix1::new(k), 1e-14, "K");
         let innovation = kf.update(&sensor, &Vector1::new(z)).unwrap();
         assert_close(kf.state(), &Vector1::new(x), 1e-14, "x");
-        assert_close(kf.covariance(), &Matrix1::new(p), 1e-14, "P");
+        assert_close(&kf.covariance(), &Matrix1::new(p), 1e-14, "P");
         assert_close(
             &Matrix1::new(innovation.nis),
             &Matrix1::new(nis),
@@ -126,9 +126,9 @@ fn constant_velocity_known_answer() {
         assert_close(&kf.gain(&sensor).unwrap(), &k, 1e-14, "K");
         let innovation = kf.update(&sensor, &Vector1::new(z)).unwrap();
         assert_close(kf.state(), &x, 1e-14, "x");
-        assert_close(kf.covariance(), &p, 1e-14, "P");
+        assert_close(&kf.covariance(), &p, 1e-14, "P");
         assert!((innovation.nis - nis).abs() <= 1e-14 * nis.max(1.0));
-        assert!(exactly_symmetric(kf.covariance()));
+        assert!(exactly_symmetric(&kf.covariance()));
     }
 }
 
@@ -148,7 +148,7 @@ fn variable_time_step_and_missing_measurements() {
     kf.predict(&cv(1.5), 1.5).unwrap();
     let phi = Matrix2::new(1.0, 2.0, 0.0, 1.0);
     assert_close(kf.state(), &Vector2::new(7.0, 3.0), 1e-15, "x");
-    assert_close(kf.covariance(), &(phi * p0 * phi.transpose()), 1e-15, "P");
+    assert_close(&kf.covariance(), &(phi * p0 * phi.transpose()), 1e-15, "P");
     assert_eq!(kf.time(), 2.0);
 }
 
@@ -247,18 +247,19 @@ fn non_finite_measurement_is_refused() {
 fn innovation_covariance_not_positive_definite_is_refused() {
     let mut kf = cv_filter();
     let before = bits(&kf);
-    // S = 3 − 10 < 0.
+    // R = −10: a model's R with a negative variance is refused before it is used (it
+    // would make S = 3 − 10 < 0), naming R.
     let bad = RawMeasurement {
         h: RowVector2::new(1.0, 0.0),
         r: -10.0,
     };
     match kf.update(&bad, &Vector1::new(0.5)) {
-        Err(Error::NotPositiveDefinite {
-            quantity: Quantity::InnovationCovariance,
-            pivot: 0,
+        Err(Error::NegativeDiagonal {
+            quantity: Quantity::MeasurementNoise,
+            index: 0,
             value,
-        }) => assert_eq!(value, -7.0),
-        other => panic!("expected NotPositiveDefinite, got {other:?}"),
+        }) => assert_eq!(value, -10.0),
+        other => panic!("expected NegativeDiagonal for R, got {other:?}"),
     }
     assert_eq!(bits(&kf), before);
     // A singular S: two copies of the same noiseless measurement.
@@ -492,10 +493,10 @@ fn check_invariants<T: Real>(s: &Scenario, tol: f64) -> Result<(), TestCaseError
     for (k, (z, dt)) in s.steps.iter().enumerate() {
         kf.predict(&process, T::lit(*dt)).unwrap();
         prop_assert!(
-            exactly_symmetric(kf.covariance()),
+            exactly_symmetric(&kf.covariance()),
             "step {k}: P⁻ not symmetric"
         );
-        prop_assert!(positive_definite(kf.covariance()), "step {k}: P⁻ not PD");
+        prop_assert!(positive_definite(&kf.covariance()), "step {k}: P⁻ not PD");
         let Some(z) = z else { continue };
         let z = cast::<T, 2, 1>(z);
 
@@ -505,7 +506,7 @@ fn check_invariants<T: Real>(s: &Scenario, tol: f64) -> Result<(), TestCaseError
         prop_assert!(kf.update(&sensor, &nan).is_err());
         prop_assert_eq!(bits(&kf), bits(&before));
 
-        let prior = *kf.covariance();
+        let prior = kf.covariance();
         let post = kf.posterior(&sensor, &z).unwrap();
         let kh = post.gain * cast::<T, 2, 4>(&s.h);
         let textbook = (SMatrix::<T, 4, 4>::identity() - kh) * prior;
@@ -525,10 +526,10 @@ fn check_invariants<T: Real>(s: &Scenario, tol: f64) -> Result<(), TestCaseError
             "step {k}: trace increased"
         );
         prop_assert!(
-            exactly_symmetric(kf.covariance()),
+            exactly_symmetric(&kf.covariance()),
             "step {k}: P⁺ not symmetric"
         );
-        prop_assert!(positive_definite(kf.covariance()), "step {k}: P⁺ not PD");
+        prop_assert!(positive_definite(&kf.covariance()), "step {k}: P⁺ not PD");
     }
     Ok(())
 }
@@ -596,7 +597,7 @@ fn selector_measurement_equals_the_dense_update() {
                 (a.covariance() - b.covariance()).abs().max() <= 1e-15 * scale,
                 "P at {k}"
             );
-            assert_eq!(a.covariance(), &a.covariance().transpose());
+            assert_eq!(a.covariance(), a.covariance().transpose());
             assert!(
                 (ia.nis - ib.nis).abs() <= 1e-13 * (1.0 + ib.nis),
                 "NIS at {k}"
@@ -708,7 +709,7 @@ fn a_guard_that_overflows_does_not_refuse_a_finite_step() {
         DiscreteNoise::new(Matrix2::zeros()).unwrap(),
     );
     kf.predict(&identity, 1.0).unwrap();
-    assert_eq!(kf.covariance(), &p);
+    assert_eq!(kf.covariance(), p);
     let before = bits(&kf);
     let doubling = (
         DiscreteLinearSystem::new(Matrix2::identity() * 2.0).unwrap(),

@@ -7,6 +7,8 @@ mod augment;
 mod baseline;
 mod common;
 mod consistency;
+mod covariance_forms;
+mod covariance_reference_data;
 mod discretize;
 mod ekf_rts;
 mod ins_1d;

@@ -94,7 +94,7 @@ fn run<T: Real, const N: usize, const M: usize>(steps: usize) -> usize {
             let bad = SVector::<T, M>::from_element(T::lit(f64::NAN));
             assert!(kf.update(&sensor, &bad).is_err());
             assert!(kf.estimate().nees(&SVector::zeros()).is_ok());
-            assert!(linalg::Ldlt::new(kf.covariance(), estim::Quantity::Covariance).is_ok());
+            assert!(linalg::Ldlt::new(&kf.covariance(), estim::Quantity::Covariance).is_ok());
         }
     });
     assert!(nis_sum.is_finite());
@@ -121,13 +121,13 @@ fn family(steps: usize) -> usize {
     // The smoother's inputs and output, allocated before counting.
     let first = FilterRecord {
         time: 0.0,
-        predicted: *ekf.estimate(),
-        filtered: *ekf.estimate(),
+        predicted: ekf.estimate(),
+        filtered: ekf.estimate(),
         transition_matrix: SMatrix::identity(),
         process_noise: SMatrix::zeros(),
     };
     let mut records = vec![first; steps.min(500)];
-    let mut smoothed = vec![*ekf.estimate(); records.len()];
+    let mut smoothed = vec![ekf.estimate(); records.len()];
     let mut sum = 0.0;
     let count = allocations_in(|| {
         for k in 0..steps {
@@ -137,7 +137,7 @@ fn family(steps: usize) -> usize {
             let expected = SVector::<f64, 1>::new(ins.solution().p);
             sum += ins.aid(&fix, &z, &expected).unwrap().nis;
             let step = ekf.predict_step(&pendulum, 0.01).unwrap();
-            let predicted = *ekf.estimate();
+            let predicted = ekf.estimate();
             let z = SVector::<f64, 1>::new((k as f64 * 0.05).sin() * 0.4);
             sum += ekf.update(&sensor, &z).unwrap().nis;
             // Record k + 1 holds step k (record 0 is the initial estimate).
@@ -145,7 +145,7 @@ fn family(steps: usize) -> usize {
                 *record = FilterRecord {
                     time: (k + 1) as f64 * 0.01,
                     predicted,
-                    filtered: *ekf.estimate(),
+                    filtered: ekf.estimate(),
                     transition_matrix: step.transition_matrix,
                     process_noise: step.process_noise,
                 };

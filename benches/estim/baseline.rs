@@ -1,31 +1,291 @@
-//! The hand-written limit: one Joseph-form Kalman step on fixed-size nalgebra matrices,
-//! written as tightly as we know how, with no validation beyond the pivot test that any
-//! careful hand-written filter makes. The benchmark runs it beside estim, and the
-//! integration test `baseline` checks that it agrees with estim to 1e-12.
+//! Hand-written Kalman filters, written straight from the textbook on nalgebra's fixed-size
+//! [`SMatrix`]/[`SVector`]. They share no code with the library (nothing under `crates/`):
+//! they are the independent references the benchmark runs beside estim
+//! (`benches/estim/kalman.rs`) and that the integration test `baseline`
+//! (`tests/baseline.rs`) checks against a literal transcription of the equations.
 //!
-//! The tricks (issue 6):
-//! - only one triangle of each symmetric product is computed, then mirrored:
-//!   $P^- = (\Phi P)\Phi^\mathsf{T} + Q$ and $S = H U + R$;
-//! - $U = P H^\mathsf{T}$ is computed once and serves $S$, the gain and the Joseph form;
-//! - the gain comes from a square-root-free $LDL^\mathsf{T}$ of $S$ with the reciprocal
-//!   pivots kept, so `M = 1` is a single division;
-//! - the Joseph form is the rank-$2m$ update $P^+ = P + V K^\mathsf{T} + K V^\mathsf{T}$,
-//!   $V = \tfrac12 K S - U$, which equals $(I - KH) P (I - KH)^\mathsf{T} + K R K^\mathsf{T}$
-//!   for any gain $K$;
-//! - every inner loop runs down a column (nalgebra is column-major), so it is a contiguous
-//!   `axpy` the compiler vectorizes; the sums of a block of rows stay in registers and
-//!   start from the first product;
-//! - the mirror writes the upper triangle column by column (contiguous stores).
+//! Careful, plain code: fixed sizes, no allocation, loops down the columns (nalgebra is
+//! column-major) where that is natural, triangular factors exploited where a hand-written
+//! filter would exploit them, and no register blocking or other tuning. Each filter has the
+//! same shape: `new(x, P)` (factors P as its form needs), `predict(Φ, Q)`,
+//! `update(H, R, z) -> Option<NIS>` (`None`, the filter unchanged, when
+//! $S = HPH^\mathsf{T} + R$ or one of its pivots is not positive) and `covariance()` (P
+//! reconstructed); the state is the public field `x`.
 //!
-//! Shared by the bench (`benches/estim.rs`) and the integration test (`tests/baseline.rs`)
-//! through `#[path]`, so there is one copy.
+//! - [`Baseline`]: the Joseph form evaluated as written (Bucy & Joseph 1968; Grewal &
+//!   Andrews, *Kalman Filtering: Theory and Practice*, ch. 6):
+//!   $A = I - KH$, $P^+ = A P A^\mathsf{T} + K R K^\mathsf{T}$, the gain from a Cholesky
+//!   solve of $S$. The numerically sound covariance step at its textbook cost ($2n^3$).
+//! - [`Rank2mBaseline`]: the same step with the rank-$2m$ covariance update
+//!   $P^+ = P + V K^\mathsf{T} + K V^\mathsf{T}$, $V = \tfrac12 K S - U$, $U = P H^\mathsf{T}$:
+//!   equal to the Joseph form in exact arithmetic, but it subtracts terms of the size of
+//!   $P$ to get $P^+$, so it cancels catastrophically when $P \gg R$ (at $P/R = 10^{12}$ it
+//!   loses about 4 of 16 digits of the measured variance). The cost reference "the weak
+//!   rank-$2m$ step".
+//! - [`UdBaseline`]: $P = U D U^\mathsf{T}$. Bierman's scalar measurement update per
+//!   decorrelated component (Bierman 1977, *Factorization Methods for Discrete Sequential
+//!   Estimation*, ch. V) and Thornton's modified weighted Gram–Schmidt time update
+//!   (Thornton & Bierman 1977; Bierman 1977, ch. VI).
+//! - [`SqrtBaseline`]: $P = S S^\mathsf{T}$, $S$ lower triangular (Morf & Kailath 1975;
+//!   Carlson 1973; Grewal & Andrews ch. 6). Time update by Householder triangularization of
+//!   $[\Phi S \mid \sqrt Q]$, measurement update per decorrelated component by Givens
+//!   rotations of the array $\begin{bmatrix}\sqrt r & hS\\\\ 0 & S\end{bmatrix}$.
+//!
+//! The two factored forms are backward stable in $f = U^\mathsf{T}h^\mathsf{T}$ (or
+//! $hS$), not in $h$: at $P/R = 10^{12}$ they keep the variances and $P^+$ to rounding in
+//! the scale $\sqrt{P_{ii}P_{jj}}$, but a small off-diagonal entry of $P^+$ only to ~1e-5
+//! relative unless the measured state is the factor's first pivot (the last state for
+//! U-D, the first for the square root); the Joseph form as written keeps it exactly when
+//! $H$ has exact zeros (see the test `baseline`).
+//!
+//! Shared by the bench (`benches/estim.rs`, `benches/instructions.rs`) and the integration
+//! test (`tests/baseline.rs`) through `#[path]`, so not every item is used by each.
 
-// Matrix operands are taken by reference (`&a * b`): by value they are copied into the call.
-#![allow(dead_code, clippy::op_ref)]
+// Index loops are the clearest way to write these factorizations; `&a * b` avoids copies.
+#![allow(dead_code, clippy::needless_range_loop, clippy::op_ref)]
 
 use nalgebra::{RealField, SMatrix, SVector};
 
-/// A hand-written Joseph-form Kalman filter holding $(\hat x, P)$.
+// --- shared pieces -----------------------------------------------------------------------
+
+/// `v > 0` and finite (refuses zero, negative, NaN and infinite pivots).
+#[inline]
+fn positive<T: RealField + Copy>(v: T) -> bool {
+    v > T::zero() && v.is_finite()
+}
+
+/// $(A + A^\mathsf{T})/2$ entry by entry: exactly symmetric, since $a + b = b + a$ in
+/// floating point.
+#[inline]
+fn symmetrized<T: RealField + Copy, const N: usize>(a: &SMatrix<T, N, N>) -> SMatrix<T, N, N> {
+    let half = nalgebra::convert::<f64, T>(0.5);
+    let mut s = *a;
+    for j in 0..N {
+        for i in (j + 1)..N {
+            let v = (a[(i, j)] + a[(j, i)]) * half;
+            s[(i, j)] = v;
+            s[(j, i)] = v;
+        }
+    }
+    s
+}
+
+/// The pivot tolerance of the semi-definite factorizations: a pivot at or below
+/// $n\varepsilon\,|a_{jj}|$ (negative ones included) is rounding noise of a zero pivot.
+/// (The rounding error of a computed pivot of an exactly singular PSD matrix can reach
+/// tens of $\varepsilon\,a_{jj}$, of either sign; a kept pivot above the tolerance
+/// contributes at most about $\varepsilon\,a_{ii}$ of noise to the reconstruction.)
+#[inline]
+fn pivot_tolerance<T: RealField + Copy, const N: usize>(ajj: T) -> T {
+    nalgebra::convert::<f64, T>(N as f64) * T::default_epsilon() * ajj.abs()
+}
+
+/// Cholesky factor $L$ (lower triangular, $A = L L^\mathsf{T}$) of a symmetric positive
+/// definite `a` (its lower triangle is read), by columns: column $j$ of the Schur complement
+/// is $a_{j:,j} - \sum_{k<j} l_{j:,k}\, l_{jk}$. `None` when a pivot is not positive.
+fn cholesky<T: RealField + Copy, const M: usize>(a: &SMatrix<T, M, M>) -> Option<SMatrix<T, M, M>> {
+    let mut l = SMatrix::<T, M, M>::zeros();
+    for j in 0..M {
+        let mut c = a.column(j).into_owned();
+        for k in 0..j {
+            let ljk = l[(j, k)];
+            for i in j..M {
+                c[i] -= l[(i, k)] * ljk;
+            }
+        }
+        if !positive(c[j]) {
+            return None;
+        }
+        let root = c[j].sqrt();
+        l[(j, j)] = root;
+        for i in (j + 1)..M {
+            l[(i, j)] = c[i] / root;
+        }
+    }
+    Some(l)
+}
+
+/// Cholesky factor of a symmetric positive *semi*-definite `a` (lower triangle read): a
+/// pivot at or below [`pivot_tolerance`] is taken as zero and its column of $L$ left zero
+/// (for a PSD matrix the rest of that column of the Schur complement is then zero up to
+/// rounding too). `None` when a pivot is not finite.
+fn cholesky_psd<T: RealField + Copy, const N: usize>(
+    a: &SMatrix<T, N, N>,
+) -> Option<SMatrix<T, N, N>> {
+    let mut l = SMatrix::<T, N, N>::zeros();
+    for j in 0..N {
+        let mut c = a.column(j).into_owned();
+        for k in 0..j {
+            let ljk = l[(j, k)];
+            if ljk != T::zero() {
+                for i in j..N {
+                    c[i] -= l[(i, k)] * ljk;
+                }
+            }
+        }
+        let d = c[j];
+        if !d.is_finite() {
+            return None;
+        }
+        if d <= pivot_tolerance::<T, N>(a[(j, j)]) {
+            continue;
+        }
+        let root = d.sqrt();
+        l[(j, j)] = root;
+        for i in (j + 1)..N {
+            l[(i, j)] = c[i] / root;
+        }
+    }
+    Some(l)
+}
+
+/// $A = U D U^\mathsf{T}$ of a symmetric positive semi-definite `a` (upper triangle read),
+/// $U$ unit upper triangular, $D \ge 0$ diagonal (Bierman 1977, ch. III), from the last
+/// column back: column $j$ of the remainder is $a_{:j,j} - \sum_{k>j} u_{:j,k}\, d_k u_{jk}$.
+/// A pivot at or below [`pivot_tolerance`] is taken as zero, its column of $U$ left $e_j$.
+/// `None` when a pivot is not finite.
+fn udu<T: RealField + Copy, const N: usize>(
+    a: &SMatrix<T, N, N>,
+) -> Option<(SMatrix<T, N, N>, SVector<T, N>)> {
+    let mut u = SMatrix::<T, N, N>::identity();
+    let mut d = SVector::<T, N>::zeros();
+    for j in (0..N).rev() {
+        let mut c = a.column(j).into_owned();
+        for k in (j + 1)..N {
+            let w = d[k] * u[(j, k)];
+            if w != T::zero() {
+                for i in 0..=j {
+                    c[i] -= u[(i, k)] * w;
+                }
+            }
+        }
+        let dj = c[j];
+        if !dj.is_finite() {
+            return None;
+        }
+        if dj <= pivot_tolerance::<T, N>(a[(j, j)]) {
+            continue;
+        }
+        d[j] = dj;
+        for i in 0..j {
+            u[(i, j)] = c[i] / dj;
+        }
+    }
+    Some((u, d))
+}
+
+/// $U \operatorname{diag}(d) U^\mathsf{T}$, exactly symmetric.
+fn udu_product<T: RealField + Copy, const N: usize>(
+    u: &SMatrix<T, N, N>,
+    d: &SVector<T, N>,
+) -> SMatrix<T, N, N> {
+    let mut ud = *u;
+    for j in 0..N {
+        for i in 0..=j {
+            ud[(i, j)] *= d[j];
+        }
+    }
+    symmetrized(&(ud * u.transpose()))
+}
+
+/// The measurement $z = Hx + v$, $v \sim N(0, R)$, in decorrelated form: with
+/// $R = U_R D_R U_R^\mathsf{T}$ ([`udu`]), $z' = U_R^{-1} z = H' x + v'$ with
+/// $H' = U_R^{-1} H$ and $v' \sim N(0, D_R)$, so its components can be processed one at a
+/// time. A diagonal $R$ is returned as it is. Returns $(H', \operatorname{diag} D_R, z')$, or
+/// `None` when a diagonal entry of $R$ is negative or an entry is not finite.
+fn decorrelate<T: RealField + Copy, const M: usize, const N: usize>(
+    h: &SMatrix<T, M, N>,
+    r: &SMatrix<T, M, M>,
+    z: &SVector<T, M>,
+) -> Option<(SMatrix<T, M, N>, SVector<T, M>, SVector<T, M>)> {
+    if !(0..M).all(|i| r[(i, i)] >= T::zero() && r[(i, i)].is_finite()) {
+        return None;
+    }
+    let diagonal = (0..M).all(|j| (0..M).all(|i| i == j || r[(i, j)] == T::zero()));
+    if diagonal {
+        return Some((*h, r.diagonal(), *z));
+    }
+    let (ur, dr) = udu(r)?;
+    // Back substitution U_R H' = H column by column of H, and U_R z' = z.
+    let mut h2 = *h;
+    for c in 0..N {
+        for i in (0..M).rev() {
+            let mut v = h2[(i, c)];
+            for k in (i + 1)..M {
+                v -= ur[(i, k)] * h2[(k, c)];
+            }
+            h2[(i, c)] = v;
+        }
+    }
+    let mut z2 = *z;
+    for i in (0..M).rev() {
+        let mut v = z2[i];
+        for k in (i + 1)..M {
+            v -= ur[(i, k)] * z2[k];
+        }
+        z2[i] = v;
+    }
+    Some((h2, dr, z2))
+}
+
+/// The common part of the covariance-form updates: $U = P H^\mathsf{T}$,
+/// $S = H U + R$ (exactly symmetric), $K = U S^{-1}$ by a Cholesky solve of $S$,
+/// $\nu = z - H\hat x$ and the NIS $\nu^\mathsf{T} S^{-1} \nu = |L^{-1}\nu|^2$ from the
+/// same factor.
+struct Gain<T, const N: usize, const M: usize> {
+    u: SMatrix<T, N, M>,
+    s: SMatrix<T, M, M>,
+    k: SMatrix<T, N, M>,
+    nu: SVector<T, M>,
+    nis: T,
+}
+
+fn gain<T: RealField + Copy, const N: usize, const M: usize>(
+    x: &SVector<T, N>,
+    p: &SMatrix<T, N, N>,
+    h: &SMatrix<T, M, N>,
+    r: &SMatrix<T, M, M>,
+    z: &SVector<T, M>,
+) -> Option<Gain<T, N, M>> {
+    let u = p * h.transpose();
+    let s = symmetrized(&(h * &u + r));
+    let l = cholesky(&s)?;
+    // K S = U ⇔ S Kᵀ = Uᵀ (S symmetric): L Y = Uᵀ, then Lᵀ Kᵀ = Y.
+    // (The solves cannot fail: the diagonal of L is positive.)
+    let mut kt = u.transpose();
+    l.solve_lower_triangular_mut(&mut kt);
+    l.tr_solve_lower_triangular_mut(&mut kt);
+    let nu = z - h * x;
+    let mut y = nu;
+    l.solve_lower_triangular_mut(&mut y);
+    Some(Gain {
+        u,
+        s,
+        k: kt.transpose(),
+        nu,
+        nis: y.norm_squared(),
+    })
+}
+
+/// The covariance-form time update: $\Phi \hat x$ and $\Phi P \Phi^\mathsf{T} + Q$, exactly
+/// symmetric.
+#[inline]
+fn covariance_predict<T: RealField + Copy, const N: usize>(
+    x: &mut SVector<T, N>,
+    p: &mut SMatrix<T, N, N>,
+    phi: &SMatrix<T, N, N>,
+    q: &SMatrix<T, N, N>,
+) {
+    *x = phi * &*x;
+    *p = symmetrized(&(phi * &*p * phi.transpose() + q));
+}
+
+// --- 1. Joseph form as written -------------------------------------------------------------
+
+/// The Joseph-form Kalman filter evaluated as written (Bucy & Joseph 1968):
+/// $S = HPH^\mathsf{T} + R$, $K = PH^\mathsf{T}S^{-1}$ (Cholesky solve),
+/// $\hat x^+ = \hat x + K(z - H\hat x)$, $A = I - KH$,
+/// $P^+ = A P A^\mathsf{T} + K R K^\mathsf{T}$ (symmetrized).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Baseline<T, const N: usize> {
     /// $\hat x$.
@@ -34,120 +294,20 @@ pub struct Baseline<T, const N: usize> {
     pub p: SMatrix<T, N, N>,
 }
 
-/// The most rows per register block of [`columns`].
-const MAX_BLOCK: usize = 8;
-
-/// Rows per register block of [`columns`]: 32 bytes, two SSE2 registers — four `f64` or
-/// eight `f32`.
-#[inline(always)]
-fn block_rows<T>() -> usize {
-    (32 / core::mem::size_of::<T>()).clamp(1, MAX_BLOCK)
-}
-
-/// The sums $\sum_k a_{ik}\,b(k, j)$ of the `rows` rows from `r0` of column `j`, kept in
-/// registers, started from the first product (not from zero, which would cost an addition
-/// the compiler may not drop).
-#[inline(always)]
-fn block<T: RealField + Copy, const R: usize, const K: usize>(
-    a: &SMatrix<T, R, K>,
-    b: &impl Fn(usize, usize) -> T,
-    j: usize,
-    r0: usize,
-    rows: usize,
-) -> [T; MAX_BLOCK] {
-    let mut s = [T::zero(); MAX_BLOCK];
-    if K == 0 {
-        return s;
-    }
-    let f = b(0, j);
-    for l in 0..rows {
-        s[l] = a[(r0 + l, 0)] * f;
-    }
-    for k in 1..K {
-        let f = b(k, j);
-        for l in 0..rows {
-            s[l] += a[(r0 + l, k)] * f;
-        }
-    }
-    s
-}
-
-/// The product kernel: for every column `j < C` of a result, the sums
-/// $\sum_k a_{ik}\,b(k, j)$ for the rows `i` of the blocks of [`block_rows`] rows that reach
-/// the diagonal (`lower`: the blocks that hold rows `i ≥ j`) or for all rows, handed to
-/// `out(i, j, sum)`. Each block's sums stay in registers over `k` ([`block`]).
-#[inline(always)]
-fn columns<T: RealField + Copy, const R: usize, const K: usize, const C: usize>(
-    a: &SMatrix<T, R, K>,
-    b: impl Fn(usize, usize) -> T,
-    lower: bool,
-    mut out: impl FnMut(usize, usize, T),
-) {
-    let rows = block_rows::<T>();
-    let full = R / rows;
-    let rem = R % rows;
-    for j in 0..C {
-        let mut b0 = if lower { j / rows } else { 0 };
-        while b0 < full {
-            let r0 = b0 * rows;
-            let acc = block::<T, R, K>(a, &b, j, r0, rows);
-            for (l, acc) in acc.iter().enumerate().take(rows) {
-                out(r0 + l, j, *acc);
-            }
-            b0 += 1;
-        }
-        if rem > 0 {
-            let r0 = full * rows;
-            let acc = block::<T, R, K>(a, &b, j, r0, rem);
-            for (l, acc) in acc.iter().enumerate().take(rem) {
-                out(r0 + l, j, *acc);
-            }
-        }
-    }
-}
-
-/// Copies the lower triangle of `a` onto its upper one, column by column of the
-/// destination (contiguous, so the copies can be stored in pairs).
-#[inline(always)]
-fn mirror_lower<T: RealField + Copy, const N: usize>(a: &mut SMatrix<T, N, N>) {
-    for j in 1..N {
-        for i in 0..j {
-            a[(i, j)] = a[(j, i)];
-        }
-    }
-}
-
 impl<T: RealField + Copy, const N: usize> Baseline<T, N> {
     /// A filter at $(\hat x_0, P_0)$; `p` must be symmetric.
     pub fn new(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
         Self { x, p }
     }
 
-    /// $\hat x^- = \Phi \hat x$, $P^- = \Phi P \Phi^\mathsf{T} + Q$ (`q` symmetric): the
-    /// product $A = \Phi P$ in full (nalgebra's), then the lower triangle of
-    /// $A \Phi^\mathsf{T} + Q$ by [`columns`], mirrored.
+    /// $\hat x^- = \Phi\hat x$, $P^- = \Phi P \Phi^\mathsf{T} + Q$, symmetrized.
     #[inline]
     pub fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
-        self.x = phi * &self.x;
-        let a = phi * &self.p;
-        let mut p = *q;
-        columns::<T, N, N, N>(
-            &a,
-            |k, j| phi[(j, k)],
-            true,
-            |i, j, v| {
-                if i >= j {
-                    p[(i, j)] += v;
-                }
-            },
-        );
-        mirror_lower(&mut p);
-        self.p = p;
+        covariance_predict(&mut self.x, &mut self.p, phi, q);
     }
 
-    /// The Joseph-form update with measurement `z` of $z = Hx + v$, $v \sim N(0, R)$.
-    /// Returns the NIS, or `None` (and leaves the filter unchanged) when a pivot of
-    /// $S = HPH^\mathsf{T} + R$ is not positive.
+    /// The Joseph-form update with $z = Hx + v$, $v \sim N(0, R)$. Returns the NIS, or
+    /// `None` (the filter unchanged) when $S$ is not positive definite.
     #[inline]
     pub fn update<const M: usize>(
         &mut self,
@@ -155,116 +315,398 @@ impl<T: RealField + Copy, const N: usize> Baseline<T, N> {
         r: &SMatrix<T, M, M>,
         z: &SVector<T, M>,
     ) -> Option<T> {
-        let p = &self.p;
+        let g = gain(&self.x, &self.p, h, r, z)?;
+        let a = SMatrix::<T, N, N>::identity() - &g.k * h;
+        let p = &a * &self.p * a.transpose() + &g.k * r * g.k.transpose();
+        self.p = symmetrized(&p);
+        self.x += &g.k * g.nu;
+        Some(g.nis)
+    }
+
+    /// $P$.
+    pub fn covariance(&self) -> SMatrix<T, N, N> {
+        self.p
+    }
+}
+
+// --- 2. the rank-2m covariance update ------------------------------------------------------
+
+/// The same step as [`Baseline`] with the rank-$2m$ covariance update
+/// $P^+ = P + V K^\mathsf{T} + K V^\mathsf{T}$, $V = \tfrac12 K S - U$, $U = PH^\mathsf{T}$.
+///
+/// Expanding, $P + VK^\mathsf{T} + KV^\mathsf{T} = P - UK^\mathsf{T} - KU^\mathsf{T} +
+/// KSK^\mathsf{T}$, which is the Joseph form $(I - KH)P(I - KH)^\mathsf{T} +
+/// KRK^\mathsf{T}$ for any $K$ — in exact arithmetic. In floating point it adds terms of
+/// the size of $P$ to get $P^+$: when $P \gg R$ the measured block of $P^+$ (of the size of
+/// $R$) is the difference of numbers $P/R$ times larger, and loses that many digits
+/// (catastrophic cancellation; at $P/R = 10^{12}$ about $10^{-4}$ relative — unless $R$ has
+/// few significant bits, e.g. $R = 1$, when those roundings happen to cancel in the
+/// variance, though not in the covariances). It is kept as the cost reference of the weak
+/// step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rank2mBaseline<T, const N: usize> {
+    /// $\hat x$.
+    pub x: SVector<T, N>,
+    /// $P$ (exactly symmetric).
+    pub p: SMatrix<T, N, N>,
+}
+
+impl<T: RealField + Copy, const N: usize> Rank2mBaseline<T, N> {
+    /// A filter at $(\hat x_0, P_0)$; `p` must be symmetric.
+    pub fn new(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+        Self { x, p }
+    }
+
+    /// $\hat x^- = \Phi\hat x$, $P^- = \Phi P \Phi^\mathsf{T} + Q$, symmetrized.
+    #[inline]
+    pub fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
+        covariance_predict(&mut self.x, &mut self.p, phi, q);
+    }
+
+    /// The update with the rank-$2m$ covariance step. Returns the NIS, or `None` (the
+    /// filter unchanged) when $S$ is not positive definite.
+    #[inline]
+    pub fn update<const M: usize>(
+        &mut self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        z: &SVector<T, M>,
+    ) -> Option<T> {
+        let g = gain(&self.x, &self.p, h, r, z)?;
         let half = nalgebra::convert::<f64, T>(0.5);
+        let v = &g.k * &g.s * half - &g.u;
+        let p = self.p + &v * g.k.transpose() + &g.k * v.transpose();
+        self.p = symmetrized(&p);
+        self.x += &g.k * g.nu;
+        Some(g.nis)
+    }
 
-        // U = P Hᵀ.
-        let mut u = SMatrix::<T, N, M>::zeros();
-        columns::<T, N, N, M>(p, |l, k| h[(k, l)], false, |i, k, v| u[(i, k)] = v);
+    /// $P$.
+    pub fn covariance(&self) -> SMatrix<T, N, N> {
+        self.p
+    }
+}
 
-        // S = H U + R, lower triangle, mirrored; then LDLᵀ in place (L strictly below the
-        // diagonal, the reciprocal pivots kept apart).
-        let mut s = *r;
-        columns::<T, M, N, M>(
-            h,
-            |l, j| u[(l, j)],
-            true,
-            |i, j, v| {
-                if i >= j {
-                    s[(i, j)] += v;
-                }
-            },
-        );
-        mirror_lower(&mut s);
-        let mut f = s;
-        let mut dinv = SVector::<T, M>::zeros();
-        for j in 0..M {
-            let mut d = f[(j, j)];
-            for k in 0..j {
-                d -= f[(j, k)] * f[(j, k)] * f[(k, k)];
+// --- 3. U-D factorization: Bierman and Thornton ------------------------------------------
+
+/// The U-D filter: $P = U D U^\mathsf{T}$ with $U$ unit upper triangular and $D$ diagonal
+/// ($\ge 0$). Bierman's scalar measurement update, Thornton's MWGS time update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UdBaseline<T, const N: usize> {
+    /// $\hat x$.
+    pub x: SVector<T, N>,
+    /// $U$ (unit upper triangular; the strict lower triangle is zero).
+    pub u: SMatrix<T, N, N>,
+    /// $\operatorname{diag} D$.
+    pub d: SVector<T, N>,
+}
+
+impl<T: RealField + Copy, const N: usize> UdBaseline<T, N> {
+    /// A filter at $(\hat x_0, P_0)$, $P_0$ factored as $UDU^\mathsf{T}$ ([`udu`]).
+    ///
+    /// # Panics
+    /// If `p` is not finite. (It must be symmetric positive semi-definite: pivots at or
+    /// below rounding level, negative ones included, are taken as zero.)
+    pub fn new(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+        let (u, d) = udu(&p).expect("P must be finite (and symmetric positive semi-definite)");
+        Self { x, u, d }
+    }
+
+    /// Thornton's time update (Bierman 1977, ch. VI): with $Q = U_q D_q U_q^\mathsf{T}$
+    /// (factored here, zero pivots allowed), $W = [\Phi U \mid U_q]$ and weights
+    /// $\tilde D = \operatorname{diag}(D, D_q)$, $P^- = W \tilde D W^\mathsf{T}$; the modified
+    /// weighted Gram–Schmidt orthogonalization of the rows $w_i$ of $W$, last row first,
+    /// gives $D^-_i = w_i \tilde D w_i^\mathsf{T}$ and
+    /// $U^-_{ji} = w_j \tilde D w_i^\mathsf{T} / D^-_i$, $w_j \leftarrow w_j - U^-_{ji} w_i$
+    /// ($j < i$). The rows are kept as the columns of $(\Phi U)^\mathsf{T}$ and
+    /// $U_q^\mathsf{T}$, so every inner loop runs down a column.
+    ///
+    /// # Panics
+    /// If `q` is not finite. (It must be symmetric positive semi-definite: pivots at or
+    /// below rounding level, negative ones included, are taken as zero.)
+    pub fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
+        let (uq, dq) = udu(q).expect("Q must be finite (and symmetric positive semi-definite)");
+        self.x = phi * self.x;
+        // Column i of a and b: row i of ΦU and of U_q. b is lower triangular, and stays so:
+        // column j > i of b only ever has multiples of column i (zero above row i) added.
+        let mut a = (phi * self.u).transpose();
+        let mut b = uq.transpose();
+        let mut u = SMatrix::<T, N, N>::identity();
+        let mut d = SVector::<T, N>::zeros();
+        let mut ca = SVector::<T, N>::zeros();
+        let mut cb = SVector::<T, N>::zeros();
+        for i in (0..N).rev() {
+            // c = D̃ wᵢ and Dᵢ⁻ = wᵢ D̃ wᵢᵀ.
+            let mut di = T::zero();
+            for k in 0..N {
+                ca[k] = self.d[k] * a[(k, i)];
+                di += ca[k] * a[(k, i)];
             }
-            // Refuses zero, negative, NaN and infinite pivots.
-            if d.partial_cmp(&T::zero()) != Some(core::cmp::Ordering::Greater) || !d.is_finite() {
+            for k in i..N {
+                cb[k] = dq[k] * b[(k, i)];
+                di += cb[k] * b[(k, i)];
+            }
+            d[i] = di;
+            // Dᵢ⁻ = 0 only when every weighted entry of wᵢ is zero: nothing to remove.
+            if !positive(di) {
+                continue;
+            }
+            for j in 0..i {
+                let mut s = T::zero();
+                for k in 0..N {
+                    s += a[(k, j)] * ca[k];
+                }
+                for k in i..N {
+                    s += b[(k, j)] * cb[k];
+                }
+                let uji = s / di;
+                u[(j, i)] = uji;
+                for k in 0..N {
+                    let aki = a[(k, i)];
+                    a[(k, j)] -= uji * aki;
+                }
+                for k in i..N {
+                    let bki = b[(k, i)];
+                    b[(k, j)] -= uji * bki;
+                }
+            }
+        }
+        self.u = u;
+        self.d = d;
+    }
+
+    /// Bierman's measurement update (Bierman 1977, ch. V), one decorrelated scalar
+    /// component $z_i = h x + v$, $v \sim N(0, r)$ at a time ([`decorrelate`]):
+    /// $f = U^\mathsf{T} h^\mathsf{T}$, $v = D f$, $\alpha_{-1} = r$, and for $j = 0..n$:
+    /// $\alpha_j = \alpha_{j-1} + v_j f_j$, $D^+_j = D_j\,\alpha_{j-1}/\alpha_j$,
+    /// $\lambda_j = -f_j/\alpha_{j-1}$,
+    /// $U^+_{kj} = U_{kj} + \lambda_j b_k$ and $b_k \leftarrow b_k + U_{kj} v_j$ ($k < j$),
+    /// $b_j = v_j$; then $K = b/\alpha$, $\alpha = h P h^\mathsf{T} + r$.
+    /// Returns the NIS ($\sum_i \nu_i^2/\alpha_i$, which is $\nu^\mathsf{T}S^{-1}\nu$), or
+    /// `None` (the filter unchanged) when a final $\alpha_i$ is not positive, that is when
+    /// $S$ is not positive definite, or when $R$ has a negative or non-finite diagonal entry.
+    pub fn update<const M: usize>(
+        &mut self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        z: &SVector<T, M>,
+    ) -> Option<T> {
+        let (h, r, z) = decorrelate(h, r, z)?;
+        let (mut x, mut u, mut d) = (self.x, self.u, self.d);
+        let mut nis = T::zero();
+        let mut f = SVector::<T, N>::zeros();
+        let mut v = SVector::<T, N>::zeros();
+        let mut b = SVector::<T, N>::zeros();
+        for i in 0..M {
+            let mut hx = T::zero();
+            for k in 0..N {
+                hx += h[(i, k)] * x[k];
+            }
+            let nu = z[i] - hx;
+            // f = Uᵀhᵀ (U unit upper triangular), v = D f.
+            for j in 0..N {
+                let mut s = h[(i, j)];
+                for k in 0..j {
+                    s += u[(k, j)] * h[(i, k)];
+                }
+                f[j] = s;
+                v[j] = d[j] * s;
+            }
+            let mut alpha = r[i];
+            for j in 0..N {
+                let prev = alpha;
+                alpha = prev + v[j] * f[j];
+                // With r = 0 the first α may be zero (d_j f_j² = 0 so far): then D_j stays
+                // (d_j f_j² = 0 too) or becomes 0, and the earlier b are zero (no λ).
+                if alpha > T::zero() {
+                    d[j] = d[j] * prev / alpha;
+                }
+                let lambda = if prev > T::zero() {
+                    -f[j] / prev
+                } else {
+                    T::zero()
+                };
+                for k in 0..j {
+                    let ukj = u[(k, j)];
+                    u[(k, j)] = ukj + lambda * b[k];
+                    b[k] += ukj * v[j];
+                }
+                b[j] = v[j];
+            }
+            if !positive(alpha) {
                 return None;
             }
-            f[(j, j)] = d;
-            dinv[j] = T::one() / d;
-            for i in (j + 1)..M {
-                let mut v = f[(i, j)];
-                for k in 0..j {
-                    v -= f[(i, k)] * f[(j, k)] * f[(k, k)];
-                }
-                f[(i, j)] = v * dinv[j];
-            }
+            let w = nu / alpha;
+            x += b * w;
+            nis += nu * w;
         }
+        self.x = x;
+        self.u = u;
+        self.d = d;
+        Some(nis)
+    }
 
-        // K = U S⁻¹ = U L⁻ᵀ D⁻¹ L⁻¹, by columns: Z Lᵀ = U (forward), Y = Z D⁻¹,
-        // K L = Y (backward).
-        let mut k = u;
-        for j in 0..M {
-            for c in 0..j {
-                let l = f[(j, c)];
-                for i in 0..N {
-                    let kic = k[(i, c)];
-                    k[(i, j)] -= kic * l;
-                }
-            }
-        }
-        for j in 0..M {
-            for i in 0..N {
-                k[(i, j)] *= dinv[j];
-            }
-        }
-        for j in (0..M).rev() {
-            for c in (j + 1)..M {
-                let l = f[(c, j)];
-                for i in 0..N {
-                    let kic = k[(i, c)];
-                    k[(i, j)] -= kic * l;
-                }
-            }
-        }
+    /// $P = U D U^\mathsf{T}$ (symmetrized).
+    pub fn covariance(&self) -> SMatrix<T, N, N> {
+        udu_product(&self.u, &self.d)
+    }
+}
 
-        // ν = z − H x̂;  x̂⁺ = x̂ + K ν;  NIS = Σ y² / d with L y = ν.
-        let nu = z - h * &self.x;
-        let x = self.x + &k * nu;
-        let mut y = nu;
+// --- 4. square root: Householder and Givens ----------------------------------------------
+
+/// The square-root filter: $P = S S^\mathsf{T}$ with $S$ lower triangular (diagonal
+/// $\ge 0$).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqrtBaseline<T, const N: usize> {
+    /// $\hat x$.
+    pub x: SVector<T, N>,
+    /// $S$ (lower triangular; the strict upper triangle is zero).
+    pub s: SMatrix<T, N, N>,
+}
+
+impl<T: RealField + Copy, const N: usize> SqrtBaseline<T, N> {
+    /// A filter at $(\hat x_0, P_0)$, $S$ the Cholesky factor of $P_0$ ([`cholesky_psd`]).
+    ///
+    /// # Panics
+    /// If `p` is not finite. (It must be symmetric positive semi-definite: pivots at or
+    /// below rounding level, negative ones included, are taken as zero.)
+    pub fn new(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+        let s = cholesky_psd(&p).expect("P must be finite (and symmetric positive semi-definite)");
+        Self { x, s }
+    }
+
+    /// The time update: $P^- = \Phi S S^\mathsf{T}\Phi^\mathsf{T} + G G^\mathsf{T}$ with
+    /// $G$ the (semi-definite) Cholesky factor of $Q$, so $S^-$ is the triangular factor of
+    /// the $n \times 2n$ array $[\Phi S \mid G]$: $[\Phi S \mid G]\,\Theta = [S^- \mid 0]$.
+    /// Computed as the Householder QR of its transpose $B = [(\Phi S)^\mathsf{T}; G^\mathsf{T}]$
+    /// ($2n \times n$, kept as two $n \times n$ blocks), $S^- = R^\mathsf{T}$ with the signs
+    /// of its columns set so that its diagonal is $\ge 0$.
+    ///
+    /// # Panics
+    /// If `q` is not finite. (It must be symmetric positive semi-definite: pivots at or
+    /// below rounding level, negative ones included, are taken as zero.)
+    pub fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
+        let g = cholesky_psd(q).expect("Q must be finite (and symmetric positive semi-definite)");
+        self.x = phi * self.x;
+        // B = [b1; b2]. b2 = Gᵀ is upper triangular and its unprocessed columns stay so
+        // (column j > i only has multiples of column i, zero below row i, added), so the
+        // part of column i in b2 is rows 0..=i.
+        let mut b1 = (phi * self.s).transpose();
+        let mut b2 = g.transpose();
+        for i in 0..N {
+            // The Householder reflection I − β v vᵀ taking x = B[i.., i] to α e₀.
+            let mut sigma2 = T::zero();
+            for k in i..N {
+                sigma2 += b1[(k, i)] * b1[(k, i)];
+            }
+            for k in 0..=i {
+                sigma2 += b2[(k, i)] * b2[(k, i)];
+            }
+            if sigma2 == T::zero() {
+                continue; // the column is already zero: Rᵢᵢ = 0
+            }
+            let sigma = sigma2.sqrt();
+            let x0 = b1[(i, i)];
+            let alpha = if x0 >= T::zero() { -sigma } else { sigma };
+            // vᵀv = 2σ(σ + |x₀|).
+            let beta = T::one() / (sigma * (sigma + x0.abs()));
+            b1[(i, i)] = x0 - alpha; // v, stored over x
+            for j in (i + 1)..N {
+                let mut w = T::zero();
+                for k in i..N {
+                    w += b1[(k, i)] * b1[(k, j)];
+                }
+                for k in 0..=i {
+                    w += b2[(k, i)] * b2[(k, j)];
+                }
+                w *= beta;
+                for k in i..N {
+                    let v = b1[(k, i)];
+                    b1[(k, j)] -= w * v;
+                }
+                for k in 0..=i {
+                    let v = b2[(k, i)];
+                    b2[(k, j)] -= w * v;
+                }
+            }
+            b1[(i, i)] = alpha;
+        }
+        // S⁻ = Rᵀ (R the upper triangle of b1), column i negated when Rᵢᵢ < 0.
+        let mut s = SMatrix::<T, N, N>::zeros();
+        for i in 0..N {
+            let sign = if b1[(i, i)] < T::zero() {
+                -T::one()
+            } else {
+                T::one()
+            };
+            for j in i..N {
+                s[(j, i)] = b1[(i, j)] * sign;
+            }
+        }
+        self.s = s;
+    }
+
+    /// The measurement update, one decorrelated scalar component $z_i = hx + v$,
+    /// $v \sim N(0, r)$ at a time ([`decorrelate`]), in array form (Morf & Kailath 1975):
+    /// Givens rotations $\Theta$ with
+    /// $\begin{bmatrix}\sqrt r & hS\\\\ 0 & S\end{bmatrix}\Theta =
+    /// \begin{bmatrix}\sqrt\alpha & 0\\\\ \bar k & S^+\end{bmatrix}$,
+    /// $\alpha = hPh^\mathsf{T} + r$, $K = \bar k/\sqrt\alpha$. Each rotation zeroes one
+    /// entry of $f = hS$ against the pivot column $(\sqrt\alpha; \bar k)$, from the last
+    /// column of $S$ to the first: the pivot column then has entries only below row $j$ when
+    /// it meets column $j$, so $S^+$ stays lower triangular (and its diagonal $\ge 0$).
+    /// Returns the NIS, or `None` (the filter unchanged) when an $\alpha_i$ is not positive
+    /// ($S$ not positive definite) or $R$ has a negative or non-finite diagonal entry.
+    pub fn update<const M: usize>(
+        &mut self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        z: &SVector<T, M>,
+    ) -> Option<T> {
+        let (h, r, z) = decorrelate(h, r, z)?;
+        let (mut x, mut s) = (self.x, self.s);
         let mut nis = T::zero();
         for i in 0..M {
-            for c in 0..i {
-                let yc = y[c];
-                y[i] -= f[(i, c)] * yc;
+            let mut hx = T::zero();
+            for k in 0..N {
+                hx += h[(i, k)] * x[k];
             }
-            nis += y[i] * y[i] * dinv[i];
+            let nu = z[i] - hx;
+            let mut a = r[i].sqrt();
+            let mut kbar = SVector::<T, N>::zeros();
+            for j in (0..N).rev() {
+                // f_j = (hS)_j = Σ_{k ≥ j} h_k S_kj.
+                let mut fj = T::zero();
+                for k in j..N {
+                    fj += h[(i, k)] * s[(k, j)];
+                }
+                if fj == T::zero() {
+                    continue;
+                }
+                let rho = (a * a + fj * fj).sqrt();
+                let (c, sn) = (a / rho, fj / rho);
+                for k in j..N {
+                    let (pk, sk) = (kbar[k], s[(k, j)]);
+                    kbar[k] = c * pk + sn * sk;
+                    s[(k, j)] = c * sk - sn * pk;
+                }
+                a = rho;
+            }
+            if !positive(a) {
+                return None;
+            }
+            // K ν = (k̄/√α) ν.
+            let w = nu / a;
+            x += kbar * w;
+            nis += w * w;
         }
-
-        // V = ½ K S − U;  P⁺ = P + V Kᵀ + K Vᵀ, lower triangle, mirrored.
-        let mut v = -u;
-        columns::<T, N, M, M>(&k, |c, j| s[(c, j)] * half, false, |i, j, w| v[(i, j)] += w);
-        let mut pn = *p;
-        columns::<T, N, M, N>(
-            &v,
-            |c, j| k[(j, c)],
-            true,
-            |i, j, w| {
-                if i >= j {
-                    pn[(i, j)] += w;
-                }
-            },
-        );
-        columns::<T, N, M, N>(
-            &k,
-            |c, j| v[(j, c)],
-            true,
-            |i, j, w| {
-                if i >= j {
-                    pn[(i, j)] += w;
-                }
-            },
-        );
-        mirror_lower(&mut pn);
         self.x = x;
-        self.p = pn;
+        self.s = s;
         Some(nis)
+    }
+
+    /// $P = S S^\mathsf{T}$ (symmetrized).
+    pub fn covariance(&self) -> SMatrix<T, N, N> {
+        symmetrized(&(self.s * self.s.transpose()))
     }
 }

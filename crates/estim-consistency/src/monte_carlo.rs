@@ -8,7 +8,10 @@ use crate::{
     standardized_innovation, student_t_quantile_two_sided,
 };
 use estim_core::params::{positive, require};
-use estim_core::{Estimate, Innovation, KalmanFilter, MeasurementModel, ProcessModel, Real};
+use estim_core::{
+    CovarianceForm, Estimate, Innovation, Joseph, KalmanFilter, MeasurementModel, ProcessModel,
+    Real,
+};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::SVector;
 use rand::SeedableRng;
@@ -49,15 +52,17 @@ pub trait FilterUnderTest<T: Real, const N: usize, const M: usize> {
 /// - `N`: the state dimension.
 /// - `P`: the filter's [`ProcessModel`].
 /// - `H`: the filter's [`MeasurementModel`].
+/// - `F`: the filter's covariance form ([`Joseph`], the default; SPEC.md §6).
 #[derive(Debug, Clone)]
-pub struct KalmanStep<T: Real, const N: usize, P, H> {
-    filter: KalmanFilter<T, N>,
+pub struct KalmanStep<T: Real, const N: usize, P, H, F: CovarianceForm = Joseph> {
+    filter: KalmanFilter<T, N, F>,
     process: P,
     measurement: H,
 }
 
-impl<T: Real, const N: usize, P, H> KalmanStep<T, N, P, H> {
-    /// A filter starting from `initial` with the models `process` and `measurement`.
+impl<T: Real, const N: usize, P, H> KalmanStep<T, N, P, H, Joseph> {
+    /// A [`Joseph`]-form filter starting from `initial` with the models `process` and
+    /// `measurement`.
     pub fn new(initial: Estimate<T, N>, process: P, measurement: H) -> Self {
         Self {
             filter: KalmanFilter::new(initial),
@@ -65,18 +70,40 @@ impl<T: Real, const N: usize, P, H> KalmanStep<T, N, P, H> {
             measurement,
         }
     }
+}
+
+impl<T: Real, const N: usize, P, H, F: CovarianceForm> KalmanStep<T, N, P, H, F> {
+    /// A filter in the covariance form `form` starting from `initial` with the models
+    /// `process` and `measurement`.
+    ///
+    /// # Errors
+    /// As [`KalmanFilter::with_form`].
+    pub fn with_form(
+        form: F,
+        initial: Estimate<T, N>,
+        process: P,
+        measurement: H,
+    ) -> Result<Self, estim_core::Error> {
+        Ok(Self {
+            filter: KalmanFilter::with_form(form, initial)?,
+            process,
+            measurement,
+        })
+    }
 
     /// The filter.
-    pub fn filter(&self) -> &KalmanFilter<T, N> {
+    pub fn filter(&self) -> &KalmanFilter<T, N, F> {
         &self.filter
     }
 }
 
-impl<T, const N: usize, const M: usize, P, H> FilterUnderTest<T, N, M> for KalmanStep<T, N, P, H>
+impl<T, const N: usize, const M: usize, P, H, F> FilterUnderTest<T, N, M>
+    for KalmanStep<T, N, P, H, F>
 where
     T: Real,
     P: ProcessModel<T, N>,
     H: MeasurementModel<T, N, M>,
+    F: CovarianceForm,
 {
     #[inline]
     fn predict(&mut self, dt: T) -> Result<(), estim_core::Error> {
@@ -90,7 +117,7 @@ where
 
     #[inline]
     fn estimate(&self) -> Estimate<T, N> {
-        *self.filter.estimate()
+        self.filter.estimate()
     }
 }
 

@@ -28,6 +28,10 @@ pub enum Quantity {
     NoiseShaping,
     /// A time step $dt$.
     TimeStep,
+    /// The normalized innovation squared $\nu^\mathsf{T} S^{-1} \nu$ of an update.
+    NormalizedInnovation,
+    /// A filter's time $t$.
+    Time,
 }
 
 impl Quantity {
@@ -45,6 +49,8 @@ impl Quantity {
             Quantity::MeasurementMatrix => "measurement matrix H",
             Quantity::NoiseShaping => "noise shaping matrix G",
             Quantity::TimeStep => "time step dt",
+            Quantity::NormalizedInnovation => "normalized innovation squared (NIS)",
+            Quantity::Time => "filter time t",
         }
     }
 }

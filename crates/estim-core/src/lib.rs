@@ -50,6 +50,7 @@ extern crate alloc;
 #[cfg(feature = "std")]
 extern crate std;
 
+mod covariance;
 mod discretize;
 mod ekf;
 mod error;
@@ -59,9 +60,14 @@ mod kalman;
 pub mod linalg;
 mod model;
 pub mod params;
+pub mod reference;
 mod scalar;
 mod smoother;
 
+pub use covariance::{
+    CholeskyFactor, CovarianceFactor, CovarianceForm, Dense, FormKind, Joseph, SquareRoot, Ud,
+    UdFactor,
+};
 pub use discretize::{Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan};
 pub use ekf::ExtendedKalmanFilter;
 pub use error::{Error, Quantity};
@@ -86,6 +92,7 @@ pub mod prelude {
         MeasurementModel, NoiseModel, Posterior, ProcessModel, Real, Step, SystemModel,
     };
     pub use crate::{Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan};
+    pub use crate::{CovarianceForm, FormKind, Joseph, SquareRoot, Ud};
     pub use crate::{ExtendedKalmanFilter, FilterRecord, rts_smooth_into};
     #[cfg(feature = "alloc")]
     pub use crate::{ForwardPass, rts_smooth};

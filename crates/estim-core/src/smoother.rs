@@ -2,7 +2,8 @@
 
 use crate::linalg::{Ldlt, ensure_finite_result, symmetrize};
 use crate::{
-    DiscreteStep, Error, Estimate, KalmanFilter, MeasurementModel, ProcessModel, Quantity, Real,
+    CovarianceForm, DiscreteStep, Error, Estimate, Joseph, KalmanFilter, MeasurementModel,
+    ProcessModel, Quantity, Real,
 };
 use nalgebra::{SMatrix, SVector};
 
@@ -114,7 +115,8 @@ pub fn rts_smooth<T: Real, const N: usize>(
     Ok(out)
 }
 
-/// A [`KalmanFilter`] that records its forward pass for the smoother: call
+/// A [`KalmanFilter`] in any covariance form that records its forward pass for the
+/// smoother (the records hold $P$ reconstructed from the form's factor): call
 /// [`predict`](Self::predict) and [`update`](Self::update) as on the filter (variable $dt$,
 /// steps without measurements, several updates per step), then
 /// [`into_records`](Self::into_records) and [`rts_smooth`].
@@ -147,8 +149,8 @@ pub fn rts_smooth<T: Real, const N: usize>(
 /// ```
 #[cfg(feature = "alloc")]
 #[derive(Debug, Clone)]
-pub struct ForwardPass<T: Real, const N: usize> {
-    filter: KalmanFilter<T, N>,
+pub struct ForwardPass<T: Real, const N: usize, F: CovarianceForm = Joseph> {
+    filter: KalmanFilter<T, N, F>,
     records: alloc::vec::Vec<FilterRecord<T, N>>,
     /// The record being filled: its prediction and transition (the filtered part is the
     /// filter's current estimate until the next predict).
@@ -156,10 +158,10 @@ pub struct ForwardPass<T: Real, const N: usize> {
 }
 
 #[cfg(feature = "alloc")]
-impl<T: Real, const N: usize> ForwardPass<T, N> {
+impl<T: Real, const N: usize, F: CovarianceForm> ForwardPass<T, N, F> {
     /// Starts recording at the filter's current estimate (record 0).
-    pub fn new(filter: KalmanFilter<T, N>) -> Self {
-        let e = *filter.estimate();
+    pub fn new(filter: KalmanFilter<T, N, F>) -> Self {
+        let e = filter.estimate();
         Self {
             pending: FilterRecord {
                 time: filter.time(),
@@ -183,14 +185,14 @@ impl<T: Real, const N: usize> ForwardPass<T, N> {
         dt: T,
     ) -> Result<(), Error> {
         let mut done = self.pending;
-        done.filtered = *self.filter.estimate();
+        done.filtered = self.filter.estimate();
         let DiscreteStep {
             transition_matrix,
             process_noise,
             ..
         } = self.filter.predict_step(process, dt)?;
         self.records.push(done);
-        let e = *self.filter.estimate();
+        let e = self.filter.estimate();
         self.pending = FilterRecord {
             time: self.filter.time(),
             predicted: e,
@@ -217,13 +219,13 @@ impl<T: Real, const N: usize> ForwardPass<T, N> {
     }
 
     /// The filter being recorded.
-    pub fn filter(&self) -> &KalmanFilter<T, N> {
+    pub fn filter(&self) -> &KalmanFilter<T, N, F> {
         &self.filter
     }
 
     /// The records so far, the current one included: `time`, prediction, filtered estimate.
     pub fn into_records(mut self) -> alloc::vec::Vec<FilterRecord<T, N>> {
-        self.pending.filtered = *self.filter.estimate();
+        self.pending.filtered = self.filter.estimate();
         self.records.push(self.pending);
         self.records
     }

@@ -2,7 +2,8 @@
 
 use estim_core::linalg::ensure_finite;
 use estim_core::{
-    Error, Estimate, Innovation, KalmanFilter, MeasurementModel, ProcessModel, Quantity, Real,
+    CovarianceForm, Error, Estimate, Innovation, Joseph, KalmanFilter, MeasurementModel,
+    ProcessModel, Quantity, Real,
 };
 use nalgebra::SVector;
 
@@ -64,22 +65,24 @@ pub enum Compensation {
 /// - `N`: the error-state dimension.
 /// - `Mech`: the nominal mechanization.
 /// - `Proc`: the error model's [`ProcessModel`] (typically an `estim_core::Discretized`).
+/// - `F`: the covariance form of the error filter ([`Joseph`], the default,
+///   `estim_core::Ud` or `estim_core::SquareRoot`; SPEC.md §6).
 #[derive(Debug, Clone)]
-pub struct ErrorStateFilter<T: Real, const N: usize, Mech, Proc> {
+pub struct ErrorStateFilter<T: Real, const N: usize, Mech, Proc, F: CovarianceForm = Joseph> {
     mechanization: Mech,
     process: Proc,
-    filter: KalmanFilter<T, N>,
+    filter: KalmanFilter<T, N, F>,
     compensation: Compensation,
 }
 
-impl<T, const N: usize, Mech, Proc> ErrorStateFilter<T, N, Mech, Proc>
+impl<T, const N: usize, Mech, Proc> ErrorStateFilter<T, N, Mech, Proc, Joseph>
 where
     T: Real,
     Mech: Mechanization<T, N>,
     Proc: ProcessModel<T, N>,
 {
-    /// A filter around `mechanization`, with error model `process` and the initial error
-    /// covariance $P_0$ (the error mean starts at zero).
+    /// A filter in the [`Joseph`] form around `mechanization`, with error model `process`
+    /// and the initial error covariance $P_0$ (the error mean starts at zero).
     ///
     /// # Errors
     /// As [`Estimate::new`] for $P_0$.
@@ -89,11 +92,40 @@ where
         initial_error_covariance: nalgebra::SMatrix<T, N, N>,
         compensation: Compensation,
     ) -> Result<Self, Error> {
+        Self::with_form(
+            Joseph,
+            mechanization,
+            process,
+            initial_error_covariance,
+            compensation,
+        )
+    }
+}
+
+impl<T, const N: usize, Mech, Proc, F> ErrorStateFilter<T, N, Mech, Proc, F>
+where
+    T: Real,
+    Mech: Mechanization<T, N>,
+    Proc: ProcessModel<T, N>,
+    F: CovarianceForm,
+{
+    /// As [`new`](ErrorStateFilter::new), with the error filter in the covariance form
+    /// `form`.
+    ///
+    /// # Errors
+    /// As [`Estimate::new`] for $P_0$, and [`KalmanFilter::with_form`].
+    pub fn with_form(
+        form: F,
+        mechanization: Mech,
+        process: Proc,
+        initial_error_covariance: nalgebra::SMatrix<T, N, N>,
+        compensation: Compensation,
+    ) -> Result<Self, Error> {
         let initial = Estimate::new(SVector::zeros(), initial_error_covariance)?;
         Ok(Self {
             mechanization,
             process,
-            filter: KalmanFilter::new(initial),
+            filter: KalmanFilter::with_form(form, initial)?,
             compensation,
         })
     }
@@ -141,14 +173,15 @@ where
         self.mechanization.corrected(self.filter.state())
     }
 
-    /// The error filter's estimate $(\delta\hat x, P)$.
-    pub fn error_estimate(&self) -> &Estimate<T, N> {
+    /// The error filter's estimate $(\delta\hat x, P)$ ($P$ reconstructed from the form's
+    /// factor).
+    pub fn error_estimate(&self) -> Estimate<T, N> {
         self.filter.estimate()
     }
 
     /// The standard deviations of the error state, $\sqrt{\mathrm{diag}\\\\,P}$.
     pub fn std_devs(&self) -> SVector<T, N> {
-        self.filter.estimate().std_devs()
+        self.filter.std_devs()
     }
 
     /// The nominal mechanization (for the expected value of an aiding measurement).
@@ -157,7 +190,7 @@ where
     }
 
     /// The error filter.
-    pub fn filter(&self) -> &KalmanFilter<T, N> {
+    pub fn filter(&self) -> &KalmanFilter<T, N, F> {
         &self.filter
     }
 

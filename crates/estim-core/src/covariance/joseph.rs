@@ -1,0 +1,391 @@
+//! The Joseph form: $P$ stored as it is (SPEC.md §3, §6).
+
+use super::{CovarianceFactor, sealed};
+use crate::linalg::{
+    Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
+    product_columns_checked, product_columns_within, skips_row_blocks, validate_psd,
+};
+use crate::{Error, Innovation, Quantity, Real};
+use nalgebra::{SMatrix, SVector};
+
+/// The covariance of the [`Joseph`](super::Joseph) form: $P$ itself, exactly symmetric and
+/// positive definite ($LDL^\mathsf{T}$ with positive pivots) after every step.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `N`: the state dimension.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dense<T: Real, const N: usize> {
+    p: SMatrix<T, N, N>,
+}
+
+impl<T: Real, const N: usize> Dense<T, N> {
+    /// A covariance already validated (an [`Estimate`](crate::Estimate)'s).
+    #[inline]
+    pub(crate) fn from_validated(p: SMatrix<T, N, N>) -> Self {
+        Self { p }
+    }
+
+    /// $P$.
+    #[inline]
+    pub fn matrix(&self) -> &SMatrix<T, N, N> {
+        &self.p
+    }
+}
+
+impl<T: Real, const N: usize> sealed::Sealed for Dense<T, N> {}
+
+impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
+    fn from_covariance(p: &SMatrix<T, N, N>) -> Result<Self, Error> {
+        let mut p = *p;
+        mirror_lower(&mut p);
+        Ldlt::new(&p, Quantity::Covariance)?;
+        Ok(Self { p })
+    }
+
+    #[inline]
+    fn covariance(&self) -> SMatrix<T, N, N> {
+        self.p
+    }
+
+    #[inline]
+    fn variances(&self) -> SVector<T, N> {
+        self.p.diagonal()
+    }
+
+    #[inline]
+    fn innovation_covariance<const M: usize>(
+        &self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+    ) -> SMatrix<T, M, M> {
+        let mut u = SMatrix::<T, N, M>::zeros();
+        product_columns::<T, N, N, M>(&self.p, |l, k| h[(k, l)], false, |i, k, v| {
+            u[(i, k)] = v
+        });
+        lower_hu_plus_r(h, &u, r)
+    }
+
+    /// $P^- = \Phi P \Phi^\mathsf{T} + Q_d$: the product $A = \Phi P$ in full, then the
+    /// triangle $i \ge j$ of $A \Phi^\mathsf{T} + Q_d$ (the lower triangle of $Q_d$ is read),
+    /// mirrored — exactly symmetric. With a declared diagonal tail of $\Phi$ the products
+    /// that only add exact zeros are skipped (the same result). The guard sum of the new
+    /// entries is added up as they are made; then $P^-$ is factorized ($LDL^\mathsf{T}$):
+    /// an overflow or a $P^-$ that is not positive definite (an indefinite $Q_d$, a $\Phi$
+    /// that collapses $P$ with no noise to hold it up) is refused.
+    #[inline]
+    fn predict(
+        &mut self,
+        state: &SVector<T, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+        tail: usize,
+    ) -> Result<(), Error> {
+        let tail = tail.min(N);
+        let mut next = SMatrix::<T, N, N>::zeros();
+        let check = if N >= TAIL_MIN && tail > 0 && skips_row_blocks::<T>(N, N - tail) {
+            propagate_with_tail(phi, &self.p, q, tail, &mut next)
+        } else {
+            #[allow(clippy::op_ref)] // by reference: no copy of P into the call
+            let a = phi * &self.p;
+            product_columns_checked::<T, N, N, N>(
+                &a,
+                |k, j| phi[(j, k)],
+                true,
+                |i, j, v| write_lower(&mut next, q, i, j, v),
+            )
+        };
+        accept(&mut self.p, next, state, -T::zero(), check, Some(q))
+    }
+
+    /// The Joseph form evaluated as written (SPEC.md §3):
+    /// $$U = P^- H^\mathsf{T},\quad S = H U + R = L D L^\mathsf{T},\quad K = U S^{-1},\quad
+    ///   \hat x^+ = \hat x^- + K \nu,$$
+    /// $$A = I - K H,\quad B = A P^-,\quad P^+ = B A^\mathsf{T} + (K R) K^\mathsf{T},$$
+    /// a sum of two positive semi-definite products: the error in $A$ (large where
+    /// $P^- \gg R$) is multiplied by $A$ again, so it never dominates. Only the triangle
+    /// $i \ge j$ of $P^+$ is computed, then mirrored. The pivots of $S$ must exceed the
+    /// rounding error of the products they are summed from ([`pivot_floor`]); $P^+$ is
+    /// factorized to prove it positive definite.
+    #[inline]
+    fn update<const M: usize>(
+        &mut self,
+        x: &mut SVector<T, N>,
+        residual: &SVector<T, M>,
+        h: &SMatrix<T, M, N>,
+        selected: Option<&[usize; M]>,
+        r: &SMatrix<T, M, M>,
+    ) -> Result<Innovation<T, M>, Error> {
+        let p = &self.p;
+        let mut u = SMatrix::<T, N, M>::zeros();
+        let (s, floor) = match selected {
+            Some(states) => {
+                // H selects states: U = P Hᵀ is columns of P and S = H U + R entries of U,
+                // gathered, not multiplied (the products would only add exact zeros).
+                for (j, &c) in states.iter().enumerate() {
+                    for i in 0..N {
+                        u[(i, j)] = p[(i, c.min(N - 1))];
+                    }
+                }
+                let mut s = SMatrix::<T, M, M>::zeros();
+                for j in 0..M {
+                    for i in j..M {
+                        s[(i, j)] = u[(states[i].min(N - 1), j)] + r[(i, j)];
+                    }
+                }
+                mirror_lower(&mut s);
+                let weights = SVector::from_fn(|j, _| u[(states[j].min(N - 1), j)]);
+                (s, rounding_floor::<T, N, M>(&weights, r))
+            }
+            None => {
+                product_columns::<T, N, N, M>(p, |l, k| h[(k, l)], false, |i, k, v| {
+                    u[(i, k)] = v
+                });
+                (lower_hu_plus_r(h, &u, r), pivot_floor(h, p, r))
+            }
+        };
+        let factor = Ldlt::factor(&s, &floor, Quantity::InnovationCovariance)?;
+        let k = factor.solve_right(&u);
+        #[allow(clippy::op_ref)] // by reference: a matrix operand by value is copied
+        let x_new = *x + &k * residual;
+        let nis = factor.inverse_quadratic_form(residual);
+        // A = I − K H.
+        let mut a = SMatrix::<T, N, N>::identity();
+        match selected {
+            Some(states) => {
+                for (l, &c) in states.iter().enumerate() {
+                    let c = c.min(N - 1);
+                    for i in 0..N {
+                        a[(i, c)] -= k[(i, l)];
+                    }
+                }
+            }
+            None => {
+                product_columns::<T, N, M, N>(&k, |l, j| h[(l, j)], false, |i, j, v| {
+                    a[(i, j)] -= v
+                });
+            }
+        }
+        // B = A P⁻ in full, then the lower triangle of B Aᵀ + (K R) Kᵀ.
+        let mut b = SMatrix::<T, N, N>::zeros();
+        product_columns::<T, N, N, N>(&a, |l, j| p[(l, j)], false, |i, j, v| b[(i, j)] = v);
+        let mut kr = SMatrix::<T, N, M>::zeros();
+        product_columns::<T, N, M, M>(&k, |l, j| r[(l.max(j), l.min(j))], false, |i, j, v| {
+            kr[(i, j)] = v
+        });
+        let mut next = SMatrix::<T, N, N>::zeros();
+        product_columns::<T, N, N, N>(&b, |l, j| a[(j, l)], true, |i, j, v| {
+            if i >= j {
+                next[(i, j)] = v;
+            }
+        });
+        let check = product_columns_checked::<T, N, M, N>(
+            &kr,
+            |l, j| k[(j, l)],
+            true,
+            |i, j, v| {
+                if i >= j {
+                    let entry = next[(i, j)] + v;
+                    next[(i, j)] = entry;
+                    entry
+                } else {
+                    -T::zero()
+                }
+            },
+        );
+        accept(&mut self.p, next, &x_new, nis, check, None)?;
+        *x = x_new;
+        Ok(Innovation {
+            residual: *residual,
+            covariance: s,
+            nis,
+        })
+    }
+}
+
+/// $S = H U + R$ (lower triangle computed, then mirrored), $U = P H^\mathsf{T}$.
+#[inline(always)]
+fn lower_hu_plus_r<T: Real, const N: usize, const M: usize>(
+    h: &SMatrix<T, M, N>,
+    u: &SMatrix<T, N, M>,
+    r: &SMatrix<T, M, M>,
+) -> SMatrix<T, M, M> {
+    let mut s = SMatrix::<T, M, M>::zeros();
+    product_columns::<T, M, N, M>(h, |l, j| u[(l, j)], true, |i, j, v| {
+        if i >= j {
+            s[(i, j)] = v + r[(i, j)];
+        }
+    });
+    mirror_lower(&mut s);
+    s
+}
+
+/// The one end of every Joseph step: `next` holds the new covariance's lower triangle and
+/// `check` the sum of its entries. The guard (one sum with the new state and the NIS: −0
+/// for a predict, which adds nothing), then the mirror and the factorization that proves it
+/// positive definite; on success `next` becomes `p`, otherwise `p` is untouched and the
+/// error names what failed. `q` is the predict's $Q_d$, examined only to name the cause of a
+/// refusal.
+#[inline(always)]
+fn accept<T: Real, const N: usize>(
+    p: &mut SMatrix<T, N, N>,
+    mut next: SMatrix<T, N, N>,
+    state: &SVector<T, N>,
+    nis: T,
+    check: T,
+    q: Option<&SMatrix<T, N, N>>,
+) -> Result<(), Error> {
+    if !is_finite(check + entry_sum(state) + nis)
+        && let Some(quantity) = non_finite(state, nis, &next)
+    {
+        return Err(Error::NonFiniteResult { quantity });
+    }
+    mirror_lower(&mut next);
+    if let Err(error) = Ldlt::new(&next, Quantity::Covariance) {
+        return Err(blame(error, q));
+    }
+    *p = next;
+    Ok(())
+}
+
+/// The error of a covariance that is not positive definite after a predict: an indefinite
+/// $Q_d$ is named as the cause when it is one.
+#[cold]
+#[inline(never)]
+fn blame<T: Real, const N: usize>(error: Error, q: Option<&SMatrix<T, N, N>>) -> Error {
+    match q {
+        Some(q) => match validate_psd(q, T::default_epsilon().sqrt(), Quantity::ProcessNoise) {
+            Err(e) => e,
+            Ok(_) => error,
+        },
+        None => error,
+    }
+}
+
+/// What is not finite after a step, if anything: the state, the NIS (−0 for a predict), or
+/// an entry of the lower triangle of the new covariance.
+#[cold]
+#[inline(never)]
+fn non_finite<T: Real, const N: usize>(
+    state: &SVector<T, N>,
+    nis: T,
+    p: &SMatrix<T, N, N>,
+) -> Option<Quantity> {
+    if !nis.is_finite() {
+        return Some(Quantity::NormalizedInnovation);
+    }
+    if first_non_finite(state).is_some() {
+        return Some(Quantity::State);
+    }
+    let lower_finite = (0..N).all(|j| (j..N).all(|i| p[(i, j)].is_finite()));
+    (!lower_finite).then_some(Quantity::Covariance)
+}
+
+/// Stores $P^-\_{ij} = v + Q_{ij}$ for $i \ge j$ and returns it for the guard; −0 (nothing
+/// to the guard) above the diagonal, which is left as it was.
+#[inline(always)]
+fn write_lower<T: Real, const N: usize>(
+    p: &mut SMatrix<T, N, N>,
+    q: &SMatrix<T, N, N>,
+    i: usize,
+    j: usize,
+    v: T,
+) -> T {
+    if i >= j {
+        let entry = v + q[(i, j)];
+        p[(i, j)] = entry;
+        entry
+    } else {
+        -T::zero()
+    }
+}
+
+/// The state dimension from which a predict uses a declared diagonal tail of $\Phi$
+/// ([`SystemModel::diagonal_tail`](crate::SystemModel::diagonal_tail)): measured faster at
+/// n = 15 (f64 (15, 6) GNSS/INS, tail 6) and slower at n = 6 (tail 3), where the rows it
+/// skips are few and the products it replaces are short.
+const TAIL_MIN: usize = 9;
+
+/// The lower triangle of $\Phi P \Phi^\mathsf{T} + Q_d$ into `next` for a $\Phi$ whose last
+/// `tail` rows are zero off the diagonal (`0 < tail ≤ N`), with the same result as the
+/// dense products: those that only add exact zeros are skipped. With `head = N − tail`:
+///
+/// - $A = \Phi P$: rows $i <$ `head` by the product kernel (a row block that straddles
+///   `head` whole), rows $i \ge$ `head` as $A_{ij} = \Phi_{ii} P_{ij}$;
+/// - $P^- = A \Phi^\mathsf{T} + Q_d$, lower triangle: columns $j <$ `head` by the kernel,
+///   columns $j \ge$ `head` as $P^-\_{ij} = A_{ij} \Phi_{jj} + Q_{ij}$.
+///
+/// Returns the guard sum of the entries written.
+#[inline(always)]
+fn propagate_with_tail<T: Real, const N: usize>(
+    phi: &SMatrix<T, N, N>,
+    p: &SMatrix<T, N, N>,
+    q: &SMatrix<T, N, N>,
+    tail: usize,
+    next: &mut SMatrix<T, N, N>,
+) -> T {
+    let head = N - tail;
+    let mut a = SMatrix::<T, N, N>::zeros();
+    product_columns_within::<T, N, N, N>(
+        phi,
+        |k, j| p[(k, j)],
+        false,
+        head,
+        N,
+        |i, j, v| {
+            a[(i, j)] = v;
+            -T::zero()
+        },
+    );
+    for j in 0..N {
+        for i in head..N {
+            a[(i, j)] = phi[(i, i)] * p[(i, j)];
+        }
+    }
+    let mut check = product_columns_within::<T, N, N, N>(
+        &a,
+        |k, j| phi[(j, k)],
+        true,
+        N,
+        head,
+        |i, j, v| write_lower(next, q, i, j, v),
+    );
+    for j in head..N {
+        for i in j..N {
+            check += write_lower(next, q, i, j, a[(i, j)] * phi[(j, j)]);
+        }
+    }
+    check
+}
+
+/// The rounding floor of the pivots of $S = H P H^\mathsf{T} + R$: pivot $j$ has no correct
+/// digits unless it exceeds $n\\,\varepsilon\\,s_j$ with
+/// $s_j = n \sum_k H_{jk}^2 P_{kk} + |R_{jj}|$, a bound on the terms $S_{jj}$ is summed
+/// from (Cauchy–Schwarz: $|(HPH^\mathsf{T})\_{jj}| \le (\sum_k |H_{jk}| \sqrt{P_{kk}})^2 \le
+/// n \sum_k H_{jk}^2 P_{kk}$). Costs $mn$ multiplications and no square roots.
+#[inline]
+fn pivot_floor<T: Real, const N: usize, const M: usize>(
+    h: &SMatrix<T, M, N>,
+    p: &SMatrix<T, N, N>,
+    r: &SMatrix<T, M, M>,
+) -> SVector<T, M> {
+    let h2 = h.component_mul(h);
+    let mut weights = SVector::<T, M>::zeros();
+    product_columns::<T, M, N, 1>(&h2, |k, _| p[(k, k)], false, |j, _, v| weights[j] = v);
+    rounding_floor::<T, N, M>(&weights, r)
+}
+
+/// $(n^2\varepsilon)\\,w_j + (n\varepsilon)\\,|R_{jj}|$ with $w_j = \sum_k H_{jk}^2 P_{kk}$:
+/// the floor of [`pivot_floor`], from the weights (for a selector $H$, $w_j$ is $P$ at the
+/// selected state). The small factors multiply first, so the floor does not overflow where
+/// $S$ itself does not (an `f32` $P$ near `f32::MAX`).
+#[inline(always)]
+fn rounding_floor<T: Real, const N: usize, const M: usize>(
+    weights: &SVector<T, M>,
+    r: &SMatrix<T, M, M>,
+) -> SVector<T, M> {
+    let n = T::lit(N as f64);
+    let scale = n * T::default_epsilon();
+    let scale2 = scale * n;
+    SVector::from_fn(|j, _| scale2 * weights[j] + scale * r[(j, j)].abs())
+}

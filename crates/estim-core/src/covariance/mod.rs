@@ -1,0 +1,309 @@
+//! The three covariance forms of SPEC.md §6: how a filter stores $P$ and carries it through
+//! a predict and an update, each keeping it a covariance at any conditioning.
+//!
+//! | form | stores | update | predict |
+//! |---|---|---|---|
+//! | [`Joseph`] (the default) | $P$ ([`Dense`]) | $(I - KH) P (I - KH)^\mathsf{T} + K R K^\mathsf{T}$, evaluated as written | $\Phi P \Phi^\mathsf{T} + Q_d$ |
+//! | [`Ud`] | $P = U D U^\mathsf{T}$ ([`UdFactor`]) | Bierman's scalar update per decorrelated component | Thornton's modified weighted Gram–Schmidt |
+//! | [`SquareRoot`] | $P = S S^\mathsf{T}$, $S$ lower triangular ([`CholeskyFactor`]) | Givens rotations of the array $[\sqrt r\ \ hS;\ 0\ \ S]$ per component | Householder triangularization of $[\Phi S\ \ G_q D_q^{1/2}]$ |
+//!
+//! A form is chosen by a type: `KalmanFilter<T, N, Ud>` (see
+//! [`KalmanFilter::with_form`](crate::KalmanFilter::with_form)); [`FormKind`] is the same
+//! choice as a run-time value, for command lines.
+//!
+//! Every form refuses a step whose result is not a valid covariance and leaves the filter
+//! unchanged: the Joseph form factorizes its result ($LDL^\mathsf{T}$), the factored forms
+//! check their pivots ($D > 0$, $\mathrm{diag}\\,S > 0$, finite).
+//!
+//! A vector measurement with a full $R$ is decorrelated for the factored forms:
+//! $R = U_R D_R U_R^\mathsf{T}$, $z' = U_R^{-1} z$, $H' = U_R^{-1} H$, and the components of
+//! $z'$ are processed one by one with variances $D_R$ (SPEC.md §6). $Q_d$ is factored
+//! $Q_d = G_q D_q G_q^\mathsf{T}$ once per distinct $Q_d$ (the factor is cached).
+
+use crate::linalg::{Udu, ldl, solve_unit_upper, udu};
+use crate::{Error, Innovation, Quantity, Real};
+use core::fmt::Debug;
+use core::hash::Hash;
+use nalgebra::{SMatrix, SVector};
+
+mod joseph;
+mod sqrt;
+mod ud;
+
+pub use joseph::Dense;
+pub use sqrt::CholeskyFactor;
+pub use ud::UdFactor;
+
+mod sealed {
+    pub trait Sealed {}
+}
+
+/// A covariance form: the choice of how a filter stores and propagates $P$ (SPEC.md §6).
+/// Implemented by [`Joseph`], [`Ud`] and [`SquareRoot`]; sealed.
+pub trait CovarianceForm:
+    sealed::Sealed + Copy + Default + Debug + PartialEq + Eq + Hash + Send + Sync + 'static
+{
+    /// What the filter stores for an `N`-state covariance.
+    type Factor<T: Real, const N: usize>: CovarianceFactor<T, N>;
+    /// The form's name on a command line: `joseph`, `ud` or `sqrt`.
+    const NAME: &'static str;
+    /// The same choice as a value.
+    const KIND: FormKind;
+}
+
+/// The Joseph form (the default): $P$ stored as it is; the update
+/// $P^+ = (I - KH) P^- (I - KH)^\mathsf{T} + K R K^\mathsf{T}$ evaluated as written, a sum of
+/// two positive semi-definite products (SPEC.md §3 step 3), then factorized to prove it
+/// positive definite. $O(n^3)$ per update.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct Joseph;
+
+/// The UD form: $P = U D U^\mathsf{T}$ with $U$ unit upper triangular and $D > 0$ (Bierman
+/// 1977, *Factorization Methods for Discrete Sequential Estimation*, ch. V–VI; Thornton &
+/// Bierman 1977). $O(n^2)$ per scalar measurement; the time update costs about twice the
+/// Joseph form's. Positive definite by construction.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct Ud;
+
+/// The square-root form: $P = S S^\mathsf{T}$ with $S$ lower triangular and a positive
+/// diagonal (Morf & Kailath 1975; Carlson 1973; Grewal & Andrews, *Kalman Filtering*,
+/// ch. 6), updated by orthogonal transformations only. Works with $\sqrt P$, so it keeps
+/// twice the significant digits of the other forms at the same precision.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub struct SquareRoot;
+
+impl sealed::Sealed for Joseph {}
+impl sealed::Sealed for Ud {}
+impl sealed::Sealed for SquareRoot {}
+
+impl CovarianceForm for Joseph {
+    type Factor<T: Real, const N: usize> = Dense<T, N>;
+    const NAME: &'static str = "joseph";
+    const KIND: FormKind = FormKind::Joseph;
+}
+impl CovarianceForm for Ud {
+    type Factor<T: Real, const N: usize> = UdFactor<T, N>;
+    const NAME: &'static str = "ud";
+    const KIND: FormKind = FormKind::Ud;
+}
+impl CovarianceForm for SquareRoot {
+    type Factor<T: Real, const N: usize> = CholeskyFactor<T, N>;
+    const NAME: &'static str = "sqrt";
+    const KIND: FormKind = FormKind::SquareRoot;
+}
+
+/// A covariance form chosen at run time (a command-line flag): parse `joseph`, `ud` or
+/// `sqrt` (also `square-root`), then dispatch to a function generic over
+/// [`CovarianceForm`].
+///
+/// ```
+/// use estim_core::{FormKind, Joseph, Ud, SquareRoot, CovarianceForm};
+/// fn run<F: CovarianceForm>() -> &'static str { F::NAME }
+/// let kind: FormKind = "ud".parse().unwrap();
+/// let name = match kind {
+///     FormKind::Joseph => run::<Joseph>(),
+///     FormKind::Ud => run::<Ud>(),
+///     FormKind::SquareRoot => run::<SquareRoot>(),
+/// };
+/// assert_eq!(name, "ud");
+/// assert_eq!(kind.to_string(), "ud");
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub enum FormKind {
+    /// [`Joseph`].
+    #[default]
+    Joseph,
+    /// [`Ud`].
+    Ud,
+    /// [`SquareRoot`].
+    SquareRoot,
+}
+
+impl FormKind {
+    /// Every form, in the order of SPEC.md §6.
+    pub const ALL: [FormKind; 3] = [FormKind::Joseph, FormKind::Ud, FormKind::SquareRoot];
+
+    /// The name on a command line: `joseph`, `ud` or `sqrt`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            FormKind::Joseph => Joseph::NAME,
+            FormKind::Ud => Ud::NAME,
+            FormKind::SquareRoot => SquareRoot::NAME,
+        }
+    }
+}
+
+impl core::fmt::Display for FormKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl core::str::FromStr for FormKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self, Error> {
+        match s {
+            "joseph" => Ok(FormKind::Joseph),
+            "ud" => Ok(FormKind::Ud),
+            "sqrt" | "square-root" => Ok(FormKind::SquareRoot),
+            _ => Err(Error::InvalidParameter {
+                name: "covariance form",
+                value: f64::NAN,
+                requirement: "one of joseph, ud, sqrt",
+            }),
+        }
+    }
+}
+
+/// What a filter stores for its covariance under a [`CovarianceForm`], and the steps on it.
+/// Implemented by [`Dense`], [`UdFactor`] and [`CholeskyFactor`]; sealed.
+///
+/// The step methods are the forms' internals, called by
+/// [`KalmanFilter`](crate::KalmanFilter) after it has checked every input (finite $\Phi$,
+/// $H$ and measurement; $Q_d$ and $R$ finite, symmetric, with a non-negative diagonal). On
+/// `Err` they leave `self` and the state unchanged; on `Ok` the stored factor is a valid
+/// covariance.
+pub trait CovarianceFactor<T: Real, const N: usize>: sealed::Sealed + Copy + Debug + PartialEq {
+    /// Factors a covariance (symmetric positive definite; its lower triangle is read).
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] for [`Quantity::Covariance`] if it cannot be factored.
+    fn from_covariance(p: &SMatrix<T, N, N>) -> Result<Self, Error>;
+
+    /// $P$, reconstructed from the factor (exactly symmetric).
+    fn covariance(&self) -> SMatrix<T, N, N>;
+
+    /// The diagonal of $P$, the variances, without reconstructing $P$.
+    fn variances(&self) -> SVector<T, N>;
+
+    /// $H P H^\mathsf{T} + R$ (exactly symmetric), from the factor.
+    fn innovation_covariance<const M: usize>(
+        &self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+    ) -> SMatrix<T, M, M>;
+
+    /// The time update $P \leftarrow \Phi P \Phi^\mathsf{T} + Q_d$, with the propagated mean
+    /// `state` checked alongside. `tail` is the number of last rows of $\Phi$ declared zero
+    /// off the diagonal.
+    #[doc(hidden)]
+    fn predict(
+        &mut self,
+        state: &SVector<T, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+        tail: usize,
+    ) -> Result<(), Error>;
+
+    /// The measurement update of `x` and the factor with residual $\nu$, Jacobian $H$
+    /// (`selected`: $H$ is these rows of the identity) and noise $R$.
+    #[doc(hidden)]
+    fn update<const M: usize>(
+        &mut self,
+        x: &mut SVector<T, N>,
+        residual: &SVector<T, M>,
+        h: &SMatrix<T, M, N>,
+        selected: Option<&[usize; M]>,
+        r: &SMatrix<T, M, M>,
+    ) -> Result<Innovation<T, M>, Error>;
+}
+
+/// A vector measurement as independent scalar ones (SPEC.md §6): $H' = U_R^{-1} H$,
+/// $\nu' = U_R^{-1}\nu$, variances $D_R$ with $R = U_R D_R U_R^\mathsf{T}$; a diagonal $R$ is
+/// taken as it is (and a selector $H$ stays one).
+pub(crate) struct Scalars<T: Real, const N: usize, const M: usize> {
+    pub(crate) h: SMatrix<T, M, N>,
+    pub(crate) variances: SVector<T, M>,
+    pub(crate) residual: SVector<T, M>,
+    pub(crate) selected: Option<[usize; M]>,
+}
+
+/// Decorrelates a measurement into [`Scalars`].
+///
+/// # Errors
+/// [`Error::NotPositiveDefinite`] for [`Quantity::MeasurementNoise`] if $R$ is indefinite.
+#[inline]
+pub(crate) fn decorrelate<T: Real, const N: usize, const M: usize>(
+    residual: &SVector<T, M>,
+    h: &SMatrix<T, M, N>,
+    selected: Option<&[usize; M]>,
+    r: &SMatrix<T, M, M>,
+) -> Result<Scalars<T, N, M>, Error> {
+    let diagonal = (0..M).all(|j| (0..M).all(|i| i == j || r[(i, j)] == T::zero()));
+    if diagonal {
+        return Ok(Scalars {
+            h: *h,
+            variances: r.diagonal(),
+            residual: *residual,
+            selected: selected.copied(),
+        });
+    }
+    let Udu { u, d } = udu(r, false, Quantity::MeasurementNoise)?;
+    let mut h2 = *h;
+    solve_unit_upper(&u, &mut h2);
+    let mut nu = *residual;
+    solve_unit_upper(&u, &mut nu);
+    Ok(Scalars {
+        h: h2,
+        variances: d,
+        residual: nu,
+        selected: None,
+    })
+}
+
+/// The factor $Q_d = G_q D_q G_q^\mathsf{T}$ of the last $Q_d$ a factored form's predict
+/// saw, with the matrix it was computed from: a model that hands the same $Q_d$ every step
+/// (any time-invariant model) is factored once.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NoiseFactor<T: Real, const N: usize> {
+    q: SMatrix<T, N, N>,
+    factor: Udu<T, N>,
+    valid: bool,
+}
+
+impl<T: Real, const N: usize> NoiseFactor<T, N> {
+    /// No factor yet.
+    pub(crate) fn empty() -> Self {
+        Self {
+            q: SMatrix::zeros(),
+            factor: Udu {
+                u: SMatrix::identity(),
+                d: SVector::zeros(),
+            },
+            valid: false,
+        }
+    }
+
+    /// The factor $Q_d = G D_q G^\mathsf{T}$ ($G$ unit lower triangular) of `q`, from the cache when `q` is the matrix last factored (compared
+    /// entry by entry: $O(n^2)$ against the $O(n^3)$ factorization).
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] for [`Quantity::ProcessNoise`] if $Q_d$ is indefinite.
+    #[inline]
+    pub(crate) fn of(&mut self, q: &SMatrix<T, N, N>) -> Result<&Udu<T, N>, Error> {
+        if !(self.valid && self.q == *q) {
+            self.factor = ldl(q, false, Quantity::ProcessNoise)?;
+            self.q = *q;
+            self.valid = true;
+        }
+        Ok(&self.factor)
+    }
+}
+
+/// The error of a step whose result is not a covariance: the pivot that failed.
+#[cold]
+#[inline(never)]
+pub(crate) fn not_positive_definite<T: Real>(pivot: usize, value: T) -> Error {
+    Error::NotPositiveDefinite {
+        quantity: Quantity::Covariance,
+        pivot,
+        value: value.to_f64(),
+    }
+}
+
+/// `true` when `d` is a usable pivot of a factor: positive, finite, and with a finite
+/// reciprocal (not subnormal).
+#[inline(always)]
+pub(crate) fn usable_pivot<T: Real>(d: T) -> bool {
+    d > T::zero() && crate::linalg::is_finite(T::one() / d) && d < T::lit(f64::INFINITY)
+}

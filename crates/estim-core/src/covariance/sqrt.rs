@@ -1,0 +1,305 @@
+//! The square-root form: $P = S S^\mathsf{T}$, $S$ lower triangular (SPEC.md §6).
+
+use super::ud::innovation_refusal;
+use super::{CovarianceFactor, NoiseFactor, decorrelate, not_positive_definite, sealed, usable_pivot};
+use crate::linalg::{Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower};
+use crate::{Error, Innovation, Quantity, Real};
+use nalgebra::{SMatrix, SVector};
+
+/// The covariance of the [`SquareRoot`](super::SquareRoot) form: $P = S S^\mathsf{T}$ with
+/// $S$ lower triangular, its diagonal positive, finite and normal after every step.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `N`: the state dimension.
+#[derive(Debug, Clone, Copy)]
+pub struct CholeskyFactor<T: Real, const N: usize> {
+    s: SMatrix<T, N, N>,
+    noise: NoiseFactor<T, N>,
+}
+
+impl<T: Real, const N: usize> CholeskyFactor<T, N> {
+    /// $S$, lower triangular with a positive diagonal.
+    #[inline]
+    pub fn lower(&self) -> &SMatrix<T, N, N> {
+        &self.s
+    }
+}
+
+/// Two factors are equal when their $S$ are; the cached factor of $Q_d$ is not compared.
+impl<T: Real, const N: usize> PartialEq for CholeskyFactor<T, N> {
+    fn eq(&self, other: &Self) -> bool {
+        self.s == other.s
+    }
+}
+
+impl<T: Real, const N: usize> sealed::Sealed for CholeskyFactor<T, N> {}
+
+impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
+    /// $S = L D^{1/2}$ from $P = L D L^\mathsf{T}$.
+    fn from_covariance(p: &SMatrix<T, N, N>) -> Result<Self, Error> {
+        let f = Ldlt::new(p, Quantity::Covariance)?;
+        let root = f.d().map(|d| d.sqrt());
+        let mut s = f.l();
+        for j in 0..N {
+            for i in j..N {
+                s[(i, j)] *= root[j];
+            }
+        }
+        Ok(Self {
+            s,
+            noise: NoiseFactor::empty(),
+        })
+    }
+
+    /// $P_{ij} = \sum_{k \le j} S_{ik} S_{jk}$, lower triangle, mirrored.
+    fn covariance(&self) -> SMatrix<T, N, N> {
+        let mut p = SMatrix::<T, N, N>::zeros();
+        for j in 0..N {
+            for i in j..N {
+                let mut v = T::zero();
+                for k in 0..=j {
+                    v += self.s[(i, k)] * self.s[(j, k)];
+                }
+                p[(i, j)] = v;
+            }
+        }
+        mirror_lower(&mut p);
+        p
+    }
+
+    fn variances(&self) -> SVector<T, N> {
+        SVector::from_fn(|i, _| {
+            let mut v = T::zero();
+            for k in 0..=i {
+                v += self.s[(i, k)] * self.s[(i, k)];
+            }
+            v
+        })
+    }
+
+    /// $S = W W^\mathsf{T} + R$ with $W = H S$.
+    fn innovation_covariance<const M: usize>(
+        &self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+    ) -> SMatrix<T, M, M> {
+        let w = h * self.s;
+        let mut out = SMatrix::<T, M, M>::zeros();
+        for j in 0..M {
+            for i in j..M {
+                let mut v = r[(i, j)];
+                for k in 0..N {
+                    v += w[(i, k)] * w[(j, k)];
+                }
+                out[(i, j)] = v;
+            }
+        }
+        mirror_lower(&mut out);
+        out
+    }
+
+    /// The array time update: with $Q_d = G D_q G^\mathsf{T}$, the $2n \times n$ array
+    /// $$\begin{bmatrix} (\Phi S)^\mathsf{T} \\\\ (G D_q^{1/2})^\mathsf{T} \end{bmatrix}
+    ///   = \Theta \begin{bmatrix} R \\\\ 0 \end{bmatrix}$$
+    /// is triangularized by $n$ Householder reflections ($\Theta$ orthogonal), and
+    /// $S^- = R^\mathsf{T}$ with the signs of its columns made positive:
+    /// $S^- S^{-\mathsf{T}} = \Phi S S^\mathsf{T} \Phi^\mathsf{T} + G D_q G^\mathsf{T}$.
+    /// For a diagonal $Q_d$ the lower block starts diagonal and fills only above its
+    /// diagonal, so the reflections skip its zero rows.
+    fn predict(
+        &mut self,
+        state: &SVector<T, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+        _tail: usize,
+    ) -> Result<(), Error> {
+        let g = *self.noise.of(q)?;
+        let diagonal_noise = g.u == SMatrix::<T, N, N>::identity();
+        let mut top = (phi * self.s).transpose();
+        let mut bottom = g.u.transpose();
+        for k in 0..N {
+            let root = g.d[k].sqrt();
+            for i in 0..N {
+                bottom[(k, i)] *= root;
+            }
+        }
+        let mut r = SMatrix::<T, N, N>::zeros();
+        for i in 0..N {
+            let rows = if diagonal_noise { i + 1 } else { N };
+            // x = column i below the diagonal: top rows i.., bottom rows ..rows.
+            let mut sigma2 = T::zero();
+            for k in i..N {
+                sigma2 += top[(k, i)] * top[(k, i)];
+            }
+            for k in 0..rows {
+                sigma2 += bottom[(k, i)] * bottom[(k, i)];
+            }
+            let sigma = sigma2.sqrt();
+            if !usable_pivot(sigma) {
+                return Err(refusal(i, sigma));
+            }
+            let x0 = top[(i, i)];
+            let alpha = if x0 > T::zero() { -sigma } else { sigma };
+            // v = x − α e₀, β = 1 / (σ (σ + |x₀|)).
+            top[(i, i)] = x0 - alpha;
+            let beta = T::one() / (sigma * (sigma + x0.abs()));
+            for c in (i + 1)..N {
+                let mut t = T::zero();
+                for k in i..N {
+                    t += top[(k, i)] * top[(k, c)];
+                }
+                for k in 0..rows {
+                    t += bottom[(k, i)] * bottom[(k, c)];
+                }
+                let t = t * beta;
+                for k in i..N {
+                    let v = top[(k, i)];
+                    top[(k, c)] -= t * v;
+                }
+                for k in 0..rows {
+                    let v = bottom[(k, i)];
+                    bottom[(k, c)] -= t * v;
+                }
+            }
+            // Row i of R, sign-normalized: S⁻ column i.
+            let sign = if alpha < T::zero() { -T::one() } else { T::one() };
+            r[(i, i)] = alpha * sign;
+            for c in (i + 1)..N {
+                r[(c, i)] = top[(i, c)] * sign;
+            }
+        }
+        finish(self, r, state, -T::zero())
+    }
+
+    /// Per decorrelated component $(h, r, \nu)$, the array
+    /// $$\begin{bmatrix} \sqrt r & f^\mathsf{T} \\\\ 0 & S \end{bmatrix}\Theta
+    ///   = \begin{bmatrix} \sqrt\alpha & 0 \\\\ \bar k & S^+ \end{bmatrix},\qquad
+    ///   f = S^\mathsf{T} h^\mathsf{T},\ \alpha = h P h^\mathsf{T} + r,\
+    ///   \bar k = P h^\mathsf{T}/\sqrt\alpha,$$
+    /// by $n$ Givens rotations of the first column with columns $n, n-1, \dots, 1$: in that
+    /// order each column of $S$ keeps its zeros above the diagonal, and its diagonal is
+    /// multiplied by $\cos\theta \in (0, 1]$, so it stays positive. Then
+    /// $\hat x \leftarrow \hat x + \bar k\\,\nu/\sqrt\alpha$ (Morf & Kailath 1975; the
+    /// lower-triangular counterpart of Carlson 1973).
+    fn update<const M: usize>(
+        &mut self,
+        x: &mut SVector<T, N>,
+        residual: &SVector<T, M>,
+        h: &SMatrix<T, M, N>,
+        selected: Option<&[usize; M]>,
+        r: &SMatrix<T, M, M>,
+    ) -> Result<Innovation<T, M>, Error> {
+        let covariance = self.innovation_covariance(h, r);
+        let scalars = decorrelate(residual, h, selected, r)?;
+        let mut s = self.s;
+        let mut dx = SVector::<T, N>::zeros();
+        let mut nis = -T::zero();
+        for c in 0..M {
+            // f = Sᵀ hᵀ (a row of S for a selector).
+            let f = match &scalars.selected {
+                Some(states) => {
+                    let row = states[c].min(N - 1);
+                    SVector::<T, N>::from_fn(|k, _| s[(row, k)])
+                }
+                None => SVector::<T, N>::from_fn(|k, _| {
+                    let mut v = T::zero();
+                    for i in k..N {
+                        v += s[(i, k)] * scalars.h[(c, i)];
+                    }
+                    v
+                }),
+            };
+            let mut nu = scalars.residual[c];
+            for i in 0..N {
+                nu -= scalars.h[(c, i)] * dx[i];
+            }
+            let r0 = scalars.variances[c];
+            let total = r0 + f.dot(&f);
+            if !usable_pivot(total) {
+                return Err(innovation_refusal(c, total));
+            }
+            if !(r0 > T::zero()) {
+                // A noiseless component: P⁺ is singular in its direction.
+                return Err(not_positive_definite(0, T::zero()));
+            }
+            let mut a = r0.sqrt();
+            let mut kbar = SVector::<T, N>::zeros();
+            for j in (0..N).rev() {
+                let fj = f[j];
+                if fj == T::zero() {
+                    continue;
+                }
+                // a² + f_j² ≤ α, which is finite: no overflow.
+                let rho = (a * a + fj * fj).sqrt();
+                let (cos, sin) = (a / rho, fj / rho);
+                for i in j..N {
+                    let kb = kbar[i];
+                    let sij = s[(i, j)];
+                    kbar[i] = cos * kb + sin * sij;
+                    s[(i, j)] = cos * sij - sin * kb;
+                }
+                a = rho;
+            }
+            let e = nu / a;
+            dx += kbar * e;
+            nis += e * e;
+        }
+        let x_new = *x + dx;
+        finish(self, s, &x_new, nis)?;
+        *x = x_new;
+        Ok(Innovation {
+            residual: *residual,
+            covariance,
+            nis,
+        })
+    }
+}
+
+/// The one end of every square-root step: the guard (the new state, the NIS, $S$ finite),
+/// then the diagonal of $S$ (positive, finite, normal); on success $S$ is stored.
+#[inline(always)]
+fn finish<T: Real, const N: usize>(
+    factor: &mut CholeskyFactor<T, N>,
+    s: SMatrix<T, N, N>,
+    state: &SVector<T, N>,
+    nis: T,
+) -> Result<(), Error> {
+    if !is_finite(entry_sum(&s) + entry_sum(state) + nis) {
+        if !nis.is_finite() {
+            return Err(Error::NonFiniteResult {
+                quantity: Quantity::NormalizedInnovation,
+            });
+        }
+        if first_non_finite(state).is_some() {
+            return Err(Error::NonFiniteResult {
+                quantity: Quantity::State,
+            });
+        }
+        if first_non_finite(&s).is_some() {
+            return Err(Error::NonFiniteResult {
+                quantity: Quantity::Covariance,
+            });
+        }
+    }
+    for j in 0..N {
+        if !usable_pivot(s[(j, j)]) {
+            return Err(not_positive_definite(j, s[(j, j)]));
+        }
+    }
+    factor.s = s;
+    Ok(())
+}
+
+/// A column of the time-update array whose norm is not usable.
+#[cold]
+#[inline(never)]
+fn refusal<T: Real>(pivot: usize, value: T) -> Error {
+    if value.is_finite() {
+        not_positive_definite(pivot, value)
+    } else {
+        Error::NonFiniteResult {
+            quantity: Quantity::Covariance,
+        }
+    }
+}

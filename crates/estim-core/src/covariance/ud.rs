@@ -1,0 +1,328 @@
+//! The UD form: $P = L D L^\mathsf{T}$, Bierman's $U D U^\mathsf{T}$ in the reverse state
+//! order (SPEC.md §6; Bierman 1977, ch. V–VI).
+
+use super::{CovarianceFactor, NoiseFactor, decorrelate, not_positive_definite, sealed, usable_pivot};
+use crate::linalg::{Udu, entry_sum, first_non_finite, is_finite, ldl, mirror_lower};
+use crate::{Error, Innovation, Quantity, Real};
+use nalgebra::{SMatrix, SVector};
+
+/// The covariance of the [`Ud`](super::Ud) form: $P = L D L^\mathsf{T}$ with $L$ unit
+/// lower triangular and $D$ diagonal, positive and finite after every step.
+///
+/// This is Bierman's $U D U^\mathsf{T}$ factorization with the states taken in reverse order
+/// ($L = J U J$, $J$ the reversal): Bierman's algorithms are exact for a measurement of
+/// the state his ordering puts *last*, and lose digits in proportion to $P/R$ for the one it
+/// puts first. Navigation states are ordered position first, and positions are what a fix
+/// measures, so the leading states are the ones kept exact (at $P^-/R = 10^{16}$ a position
+/// fix is within $10^{-15}$ here and $10^{-9}$ in Bierman's order).
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `N`: the state dimension.
+#[derive(Debug, Clone, Copy)]
+pub struct UdFactor<T: Real, const N: usize> {
+    l: SMatrix<T, N, N>,
+    d: SVector<T, N>,
+    noise: NoiseFactor<T, N>,
+}
+
+impl<T: Real, const N: usize> UdFactor<T, N> {
+    /// $L$, unit lower triangular.
+    #[inline]
+    pub fn l(&self) -> &SMatrix<T, N, N> {
+        &self.l
+    }
+
+    /// The diagonal of $D$.
+    #[inline]
+    pub fn d(&self) -> &SVector<T, N> {
+        &self.d
+    }
+}
+
+/// Two factors are equal when they represent the same $P$ entry for entry ($L$ and $D$);
+/// the cached factor of $Q_d$ is not compared.
+impl<T: Real, const N: usize> PartialEq for UdFactor<T, N> {
+    fn eq(&self, other: &Self) -> bool {
+        self.l == other.l && self.d == other.d
+    }
+}
+
+impl<T: Real, const N: usize> sealed::Sealed for UdFactor<T, N> {}
+
+impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
+    fn from_covariance(p: &SMatrix<T, N, N>) -> Result<Self, Error> {
+        let Udu { u, d } = ldl(p, true, Quantity::Covariance)?;
+        Ok(Self {
+            l: u,
+            d,
+            noise: NoiseFactor::empty(),
+        })
+    }
+
+    /// $P_{ij} = \sum_{k \le j} L_{ik} D_k L_{jk}$ for $i \ge j$, mirrored.
+    fn covariance(&self) -> SMatrix<T, N, N> {
+        let mut p = SMatrix::<T, N, N>::zeros();
+        for j in 0..N {
+            for i in j..N {
+                let mut v = T::zero();
+                for k in 0..=j {
+                    v += self.l[(i, k)] * self.d[k] * self.l[(j, k)];
+                }
+                p[(i, j)] = v;
+            }
+        }
+        mirror_lower(&mut p);
+        p
+    }
+
+    fn variances(&self) -> SVector<T, N> {
+        SVector::from_fn(|i, _| {
+            let mut v = T::zero();
+            for k in 0..=i {
+                let lik = self.l[(i, k)];
+                v += lik * lik * self.d[k];
+            }
+            v
+        })
+    }
+
+    /// $S = W D W^\mathsf{T} + R$ with $W = H L$.
+    fn innovation_covariance<const M: usize>(
+        &self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+    ) -> SMatrix<T, M, M> {
+        let w = h * self.l;
+        let mut s = SMatrix::<T, M, M>::zeros();
+        for j in 0..M {
+            for i in j..M {
+                let mut v = r[(i, j)];
+                for k in 0..N {
+                    v += w[(i, k)] * self.d[k] * w[(j, k)];
+                }
+                s[(i, j)] = v;
+            }
+        }
+        mirror_lower(&mut s);
+        s
+    }
+
+    /// Thornton's modified weighted Gram–Schmidt time update (Thornton & Bierman 1977;
+    /// Bierman 1977, ch. VI), in this ordering: with $Q_d = G D_q G^\mathsf{T}$ ($G$ unit
+    /// lower triangular), the rows $w_i$ of $W = [\Phi L\ \ G]$ are orthogonalized from the
+    /// first to the last in the weights $\bar D = \mathrm{diag}(D, D_q)$:
+    /// $$D^-\_j = w_j \bar D w_j^\mathsf{T},\qquad
+    ///   L^-\_{ij} = w_i \bar D w_j^\mathsf{T} / D^-\_j,\qquad
+    ///   w_i \leftarrow w_i - L^-\_{ij} w_j \quad (i > j),$$
+    /// so that $W \bar D W^\mathsf{T} = \Phi P \Phi^\mathsf{T} + Q_d = L^- D^- L^{-\mathsf{T}}$.
+    /// Every $D^-\_j$ is a sum of non-negative terms; one that is not positive, finite and
+    /// normal refuses the step. The rows are kept as columns of $W^\mathsf{T}$ (contiguous),
+    /// and the $G$ part of row $i$ stays zero after column $i$.
+    fn predict(
+        &mut self,
+        state: &SVector<T, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+        _tail: usize,
+    ) -> Result<(), Error> {
+        let g = *self.noise.of(q)?;
+        // Columns i of `wa` and `wb` are the two halves of row i of W.
+        let mut wa = (phi * self.l).transpose();
+        let mut wb = g.u.transpose();
+        let mut l = SMatrix::<T, N, N>::identity();
+        let mut d = SVector::<T, N>::zeros();
+        for j in 0..N {
+            // c = D̄ w_j, D⁻_j = w_j · c; row j's G part is zero after column j.
+            let ca = SVector::<T, N>::from_fn(|k, _| self.d[k] * wa[(k, j)]);
+            let cb = SVector::<T, N>::from_fn(|k, _| g.d[k] * wb[(k, j)]);
+            let mut dj = T::zero();
+            for k in 0..N {
+                dj += wa[(k, j)] * ca[k];
+            }
+            for k in 0..=j {
+                dj += wb[(k, j)] * cb[k];
+            }
+            if !usable_pivot(dj) {
+                return Err(refusal(j, dj));
+            }
+            d[j] = dj;
+            let inv = T::one() / dj;
+            for i in (j + 1)..N {
+                let mut v = T::zero();
+                for k in 0..N {
+                    v += wa[(k, i)] * ca[k];
+                }
+                for k in 0..=j {
+                    v += wb[(k, i)] * cb[k];
+                }
+                let lij = v * inv;
+                l[(i, j)] = lij;
+                for k in 0..N {
+                    let w = wa[(k, j)];
+                    wa[(k, i)] -= lij * w;
+                }
+                for k in 0..=j {
+                    let w = wb[(k, j)];
+                    wb[(k, i)] -= lij * w;
+                }
+            }
+        }
+        finish(self, l, d, state, -T::zero())
+    }
+
+    /// Bierman's scalar update per decorrelated component $(h, r, \nu)$ (Bierman 1977,
+    /// ch. V), in this ordering: $f = L^\mathsf{T} h^\mathsf{T}$, $v = D f$,
+    /// $\alpha = r$, then for $j = n-1$ down to $0$
+    /// $$\beta = \alpha,\quad \alpha \leftarrow \alpha + f_j v_j,\quad
+    ///   D^+\_j = D_j \beta/\alpha,\quad \lambda = -f_j/\beta,$$
+    /// $$L^+\_{ij} = L_{ij} + \lambda k_i,\quad k_i \leftarrow k_i + L_{ij} v_j\ (i > j),\quad
+    ///   k_j = v_j;$$
+    /// the gain is $k/\alpha$ with $\alpha = h P h^\mathsf{T} + r$. Every $\alpha$ is a sum of
+    /// non-negative terms and $D^+$ a product of positive ones. The components $j$ with
+    /// $f_j = 0$ change nothing and are skipped (all $j$ beyond the measured state of a
+    /// selector).
+    fn update<const M: usize>(
+        &mut self,
+        x: &mut SVector<T, N>,
+        residual: &SVector<T, M>,
+        h: &SMatrix<T, M, N>,
+        selected: Option<&[usize; M]>,
+        r: &SMatrix<T, M, M>,
+    ) -> Result<Innovation<T, M>, Error> {
+        let covariance = self.innovation_covariance(h, r);
+        let scalars = decorrelate(residual, h, selected, r)?;
+        let mut l = self.l;
+        let mut d = self.d;
+        let mut dx = SVector::<T, N>::zeros();
+        let mut nis = -T::zero();
+        for c in 0..M {
+            // f = Lᵀ hᵀ (a row of L for a selector).
+            let f = match &scalars.selected {
+                Some(states) => {
+                    let s = states[c].min(N - 1);
+                    SVector::<T, N>::from_fn(|k, _| l[(s, k)])
+                }
+                None => SVector::<T, N>::from_fn(|k, _| {
+                    let mut v = T::zero();
+                    for i in k..N {
+                        v += l[(i, k)] * scalars.h[(c, i)];
+                    }
+                    v
+                }),
+            };
+            // The residual of this component against the state updated so far.
+            let mut nu = scalars.residual[c];
+            for i in 0..N {
+                nu -= scalars.h[(c, i)] * dx[i];
+            }
+            let v = SVector::<T, N>::from_fn(|k, _| d[k] * f[k]);
+            let r0 = scalars.variances[c];
+            let total = r0 + f.dot(&v);
+            if !usable_pivot(total) {
+                return Err(innovation_refusal(c, total));
+            }
+            if !(r0 > T::zero()) {
+                // A noiseless component: P⁺ is singular in its direction.
+                return Err(not_positive_definite(0, T::zero()));
+            }
+            let mut alpha = r0;
+            let mut k = SVector::<T, N>::zeros();
+            for j in (0..N).rev() {
+                if f[j] == T::zero() {
+                    continue;
+                }
+                let beta = alpha;
+                alpha += f[j] * v[j];
+                let lambda = -f[j] / beta;
+                d[j] = d[j] * beta / alpha;
+                for i in (j + 1)..N {
+                    let lij = l[(i, j)];
+                    l[(i, j)] = lij + lambda * k[i];
+                    k[i] += lij * v[j];
+                }
+                k[j] = v[j];
+            }
+            let gain = k / alpha;
+            dx += gain * nu;
+            nis += nu * nu / alpha;
+        }
+        let x_new = *x + dx;
+        finish(self, l, d, &x_new, nis)?;
+        *x = x_new;
+        Ok(Innovation {
+            residual: *residual,
+            covariance,
+            nis,
+        })
+    }
+}
+
+/// The one end of every UD step: the guard (the new state, the NIS, $U$ finite), then the
+/// pivots of $D$ (positive, finite, normal); on success the factors are stored.
+#[inline(always)]
+fn finish<T: Real, const N: usize>(
+    factor: &mut UdFactor<T, N>,
+    l: SMatrix<T, N, N>,
+    d: SVector<T, N>,
+    state: &SVector<T, N>,
+    nis: T,
+) -> Result<(), Error> {
+    if !is_finite(entry_sum(&l) + entry_sum(state) + nis) {
+        if !nis.is_finite() {
+            return Err(Error::NonFiniteResult {
+                quantity: Quantity::NormalizedInnovation,
+            });
+        }
+        if first_non_finite(state).is_some() {
+            return Err(Error::NonFiniteResult {
+                quantity: Quantity::State,
+            });
+        }
+        if first_non_finite(&l).is_some() {
+            return Err(Error::NonFiniteResult {
+                quantity: Quantity::Covariance,
+            });
+        }
+    }
+    for j in 0..N {
+        if !usable_pivot(d[j]) {
+            return Err(not_positive_definite(j, d[j]));
+        }
+    }
+    factor.l = l;
+    factor.d = d;
+    Ok(())
+}
+
+/// A pivot of MWGS that is not usable.
+#[cold]
+#[inline(never)]
+fn refusal<T: Real>(pivot: usize, value: T) -> Error {
+    if value.is_finite() {
+        not_positive_definite(pivot, value)
+    } else {
+        Error::NonFiniteResult {
+            quantity: Quantity::Covariance,
+        }
+    }
+}
+
+/// A scalar innovation variance $\alpha = h P h^\mathsf{T} + r$ that is not positive and
+/// finite.
+#[cold]
+#[inline(never)]
+#[allow(clippy::eq_op)] // value ≠ value is NaN
+pub(super) fn innovation_refusal<T: Real>(component: usize, value: T) -> Error {
+    if value.is_finite() || value != value {
+        Error::NotPositiveDefinite {
+            quantity: Quantity::InnovationCovariance,
+            pivot: component,
+            value: value.to_f64(),
+        }
+    } else {
+        Error::NonFiniteResult {
+            quantity: Quantity::InnovationCovariance,
+        }
+    }
+}

@@ -1,0 +1,211 @@
+//! The product kernel of the filters: register-blocked products that hand out one triangle
+//! of a symmetric result and sum a finiteness guard as the entries are made.
+
+use super::tree_sum8;
+use crate::Real;
+use nalgebra::SMatrix;
+
+/// The most rows per register block of [`product_columns`].
+const MAX_BLOCK: usize = 8;
+
+/// Rows per register block of [`product_columns`]: 32 bytes, two SSE2 registers (one AVX
+/// register) — four `f64` or eight `f32`.
+#[inline(always)]
+fn block_rows<T>() -> usize {
+    (32 / core::mem::size_of::<T>()).clamp(1, MAX_BLOCK)
+}
+
+/// Whether [`product_columns_within`] limited to the rows below `rows` skips any row block
+/// of a result of `total` rows (whether a block starts at or after `rows`).
+#[inline(always)]
+pub(crate) fn skips_row_blocks<T>(total: usize, rows: usize) -> bool {
+    let block = block_rows::<T>();
+    rows.div_ceil(block) * block < total
+}
+
+/// The product kernel of the filters: for every column `j < C` of a result, the sums
+/// $s_{ij} = \sum_k a_{ik}\, b(k, j)$, handed to `out(i, j, s_ij)`, for all rows `i`, or,
+/// with `lower`, for the rows of the blocks of [`block_rows`] rows that hold rows `i ≥ j`
+/// (a block straddling the diagonal also yields a few `i < j`, which `out` skips).
+///
+/// Each block's sums stay in registers while `k` runs, and `b` is read once per `k`; with
+/// `lower`, a symmetric product costs about half of a full one. Nothing allocates; every
+/// index is below the const dimensions.
+#[inline(always)]
+pub(crate) fn product_columns<T: Real, const R: usize, const K: usize, const C: usize>(
+    a: &SMatrix<T, R, K>,
+    b: impl Fn(usize, usize) -> T,
+    lower: bool,
+    mut out: impl FnMut(usize, usize, T),
+) {
+    columns::<T, R, K, C, false>(a, &b, lower, R, C, |i, j, s| {
+        out(i, j, s);
+        -T::zero()
+    });
+}
+
+/// [`product_columns`] whose `out` returns the value it stored (or −0 for a skipped
+/// entry: the identity of addition, which costs nothing), and which returns the sum of those values: a guard, finite when every value is
+/// finite and the sum does not overflow, never finite when a value is not (NaN and ±∞
+/// propagate through additions). A caller that finds the guard non-finite checks the
+/// stored values one by one ([`first_non_finite`]) to tell the two cases apart, off the hot
+/// path. The guard is summed in one register per row of the block, next to the sums: one
+/// addition per entry, no chain of dependent additions and no re-reading of the result.
+#[inline(always)]
+pub(crate) fn product_columns_checked<T: Real, const R: usize, const K: usize, const C: usize>(
+    a: &SMatrix<T, R, K>,
+    b: impl Fn(usize, usize) -> T,
+    lower: bool,
+    out: impl FnMut(usize, usize, T) -> T,
+) -> T {
+    columns::<T, R, K, C, true>(a, &b, lower, R, C, out)
+}
+
+/// [`product_columns_checked`] for the rows below `rows` and the columns below `cols`
+/// only: the row blocks that start at or after `rows`, and the columns from `cols`, are
+/// not computed (a block straddling `rows` is, whole).
+#[inline(always)]
+pub(crate) fn product_columns_within<T: Real, const R: usize, const K: usize, const C: usize>(
+    a: &SMatrix<T, R, K>,
+    b: impl Fn(usize, usize) -> T,
+    lower: bool,
+    rows: usize,
+    cols: usize,
+    out: impl FnMut(usize, usize, T) -> T,
+) -> T {
+    columns::<T, R, K, C, true>(a, &b, lower, rows, cols, out)
+}
+
+/// The kernel behind [`product_columns`] and [`product_columns_checked`] (`CHECK`: sum the
+/// guard).
+#[inline(always)]
+fn columns<T: Real, const R: usize, const K: usize, const C: usize, const CHECK: bool>(
+    a: &SMatrix<T, R, K>,
+    b: &impl Fn(usize, usize) -> T,
+    lower: bool,
+    rows: usize,
+    cols: usize,
+    mut out: impl FnMut(usize, usize, T) -> T,
+) -> T {
+    let block = block_rows::<T>();
+    let full = R / block;
+    let rem = R % block;
+    // From −0, the identity of addition, so that the first addition folds away (as in
+    // `entry_sum`).
+    let mut check = [-T::zero(); MAX_BLOCK];
+    let mut emit = |r0: usize, rows: usize, j: usize, s: &[T; MAX_BLOCK]| {
+        for l in 0..rows {
+            let v = out(r0 + l, j, s[l]);
+            if CHECK {
+                check[l] += v;
+            }
+        }
+    };
+    for j in 0..C.min(cols) {
+        let mut b0 = if lower { j / block } else { 0 };
+        while b0 < full && b0 * block < rows {
+            let r0 = b0 * block;
+            emit(r0, block, j, &block_sums::<T, R, K>(a, b, j, r0, block));
+            b0 += 1;
+        }
+        if rem > 0 && full * block < rows {
+            let r0 = full * block;
+            emit(r0, rem, j, &block_sums::<T, R, K>(a, b, j, r0, rem));
+        }
+    }
+    // Only the lanes of a block hold checks (`block` is a constant where this is inlined).
+    if block >= MAX_BLOCK {
+        tree_sum8(&check)
+    } else if block >= 4 {
+        (check[0] + check[1]) + (check[2] + check[3])
+    } else if block >= 2 {
+        check[0] + check[1]
+    } else {
+        check[0]
+    }
+}
+
+/// The sums of one block of `rows` rows from `r0` of column `j` (`rows` is a constant
+/// where this is inlined, so the sums stay in registers).
+#[inline(always)]
+fn block_sums<T: Real, const R: usize, const K: usize>(
+    a: &SMatrix<T, R, K>,
+    b: &impl Fn(usize, usize) -> T,
+    j: usize,
+    r0: usize,
+    rows: usize,
+) -> [T; MAX_BLOCK] {
+    let mut s = [T::zero(); MAX_BLOCK];
+    if K == 0 {
+        return s;
+    }
+    // The sums start from the first products rather than from zero: `0 + x` is not `x`
+    // to the compiler (it differs for x = −0), so an addition per sum is saved.
+    let f = b(0, j);
+    for l in 0..rows {
+        s[l] = a[(r0 + l, 0)] * f;
+    }
+    for k in 1..K {
+        let f = b(k, j);
+        for l in 0..rows {
+            s[l] += a[(r0 + l, k)] * f;
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn product_kernels_match_nalgebra() {
+        use nalgebra::SMatrix;
+        let a = SMatrix::<f64, 7, 5>::from_fn(|i, j| (i as f64 + 1.0) * 0.3 - j as f64 * 0.7);
+        let b = SMatrix::<f64, 5, 6>::from_fn(|i, j| (i * j) as f64 * 0.1 - 0.4);
+        let full = a * b;
+        let mut got = SMatrix::<f64, 7, 6>::from_element(f64::NAN);
+        product_columns::<f64, 7, 5, 6>(&a, |k, j| b[(k, j)], false, |i, j, v| got[(i, j)] = v);
+        assert!((got - full).abs().max() < 1e-14);
+        // Lower: every entry i ≥ j is handed out (some above the diagonal may be too).
+        let mut lower = SMatrix::<f64, 7, 6>::from_element(f64::NAN);
+        product_columns::<f64, 7, 5, 6>(&a, |k, j| b[(k, j)], true, |i, j, v| lower[(i, j)] = v);
+        for j in 0..6 {
+            for i in j..7 {
+                assert!((lower[(i, j)] - full[(i, j)]).abs() < 1e-14);
+            }
+        }
+        let mut sink = SMatrix::<f64, 7, 6>::zeros();
+        let finite = product_columns_checked::<f64, 7, 5, 6>(
+            &a,
+            |k, j| b[(k, j)],
+            true,
+            |i, j, v| {
+                sink[(i, j)] = v;
+                v
+            },
+        );
+        assert!(finite.is_finite());
+        let blown = product_columns_checked::<f64, 7, 5, 6>(
+            &a,
+            |k, j| b[(k, j)],
+            true,
+            |i, j, v| {
+                if (i, j) == (6, 5) { f64::INFINITY } else { v }
+            },
+        );
+        assert!(!blown.is_finite());
+        // f32 blocks are eight rows.
+        let a32 = a.map(|v| v as f32);
+        let b32 = b.map(|v| v as f32);
+        let mut got32 = SMatrix::<f32, 7, 6>::zeros();
+        product_columns::<f32, 7, 5, 6>(
+            &a32,
+            |k, j| b32[(k, j)],
+            false,
+            |i, j, v| got32[(i, j)] = v,
+        );
+        assert!((got32 - a32 * b32).abs().max() < 1e-5);
+    }
+
+}

@@ -1,0 +1,268 @@
+//! The square-root-free Cholesky factorization $A = L D L^\mathsf{T}$.
+
+use crate::{Error, Quantity, Real};
+use nalgebra::{SMatrix, SVector};
+
+/// The square-root-free Cholesky factorization $A = L D L^\mathsf{T}$ of a symmetric
+/// positive definite matrix, $L$ unit lower triangular, $D$ diagonal and positive.
+///
+/// Used for every positive-definiteness check and every solve with a covariance: the
+/// Kalman gain $K = U S^{-1}$, the NIS $\nu^\mathsf{T} S^{-1}\nu$ and the NEES
+/// (SPEC.md §3). For `M = 1` it reduces to one division.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `M`: the matrix dimension.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ldlt<T: Real, const M: usize> {
+    /// Strictly lower part holds $L$ (unit diagonal implied); the diagonal holds $D$.
+    packed: SMatrix<T, M, M>,
+    /// $1/d_j$, so that the solves multiply instead of dividing.
+    inv_d: SVector<T, M>,
+}
+
+impl<T: Real, const M: usize> Ldlt<T, M> {
+    /// Factorizes the symmetric matrix `a`, reading only its lower triangle.
+    ///
+    /// A pivot $d_j$ is accepted only if $d_j > \varepsilon\\,a_{jj}$ (machine epsilon of
+    /// `T`) and $1/d_j$ is finite (a subnormal pivot is refused): a matrix that is singular
+    /// to working precision is refused with
+    /// [`Error::NotPositiveDefinite`] rather than producing an enormous, meaningless inverse.
+    pub fn new(a: &SMatrix<T, M, M>, quantity: Quantity) -> Result<Self, Error> {
+        Self::with_pivot_floor(a, &SVector::zeros(), quantity)
+    }
+
+    /// As [`new`](Self::new), but a pivot must also exceed `floor[j]`: the rounding error
+    /// with which $a_{jj}$ was computed, when $a$ is a sum of products whose terms are much
+    /// larger than the result (an innovation covariance $S = HPH^\mathsf{T} + R$ after
+    /// cancellation). A pivot below its floor has no correct digits.
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] naming the first failing pivot.
+    #[inline]
+    pub fn with_pivot_floor(
+        a: &SMatrix<T, M, M>,
+        floor: &SVector<T, M>,
+        quantity: Quantity,
+    ) -> Result<Self, Error> {
+        Self::factor(a, floor, quantity)
+    }
+
+    /// The body of [`with_pivot_floor`](Self::with_pivot_floor), always inlined into the
+    /// filters' update (`M` is small there and the call would cost more than the work).
+    #[inline(always)]
+    pub(crate) fn factor(
+        a: &SMatrix<T, M, M>,
+        floor: &SVector<T, M>,
+        quantity: Quantity,
+    ) -> Result<Self, Error> {
+        let eps = T::default_epsilon();
+        let mut p = *a;
+        let mut inv_d = SVector::<T, M>::zeros();
+        for j in 0..M {
+            // d_j = a_jj − Σ_{k<j} l_jk² d_k
+            let mut dj = a[(j, j)];
+            for k in 0..j {
+                let ljk = p[(j, k)];
+                dj -= ljk * ljk * p[(k, k)];
+            }
+            let inv = T::one() / dj;
+            // Refuses NaN (every comparison false), +∞ (not below itself), pivots at or
+            // below ε·a_jj or the floor (−∞ among them), and pivots so small that their
+            // reciprocal overflows (subnormal ones: the solves would turn them into ∞·0).
+            if !(dj > eps * a[(j, j)]
+                && dj > floor[j]
+                && dj < T::lit(f64::INFINITY)
+                && super::is_finite(inv))
+            {
+                return Err(Self::refusal(quantity, j, dj));
+            }
+            p[(j, j)] = dj;
+            inv_d[j] = inv;
+            for i in (j + 1)..M {
+                let mut v = a[(i, j)];
+                for k in 0..j {
+                    v -= p[(i, k)] * p[(j, k)] * p[(k, k)];
+                }
+                p[(i, j)] = v * inv;
+            }
+        }
+        Ok(Ldlt { packed: p, inv_d })
+    }
+
+    /// The error of a refused pivot, off the hot path.
+    #[cold]
+    #[inline(never)]
+    fn refusal(quantity: Quantity, pivot: usize, value: T) -> Error {
+        Error::NotPositiveDefinite {
+            quantity,
+            pivot,
+            value: value.to_f64(),
+        }
+    }
+
+    /// The diagonal $D$.
+    pub fn d(&self) -> SVector<T, M> {
+        self.packed.diagonal()
+    }
+
+    /// The unit lower-triangular factor $L$.
+    pub fn l(&self) -> SMatrix<T, M, M> {
+        let mut l = SMatrix::<T, M, M>::identity();
+        for c in 0..M {
+            for r in (c + 1)..M {
+                l[(r, c)] = self.packed[(r, c)];
+            }
+        }
+        l
+    }
+
+    /// Solves $L y = b$ in place (forward substitution) for each column of `b`.
+    #[inline]
+    fn forward<const C: usize>(&self, b: &mut SMatrix<T, M, C>) {
+        for c in 0..C {
+            for i in 0..M {
+                let mut v = b[(i, c)];
+                for k in 0..i {
+                    v -= self.packed[(i, k)] * b[(k, c)];
+                }
+                b[(i, c)] = v;
+            }
+        }
+    }
+
+    /// Solves $A X = B$ for `X`: $X = L^{-\mathsf{T}} D^{-1} L^{-1} B$.
+    #[inline]
+    pub fn solve<const C: usize>(&self, b: &SMatrix<T, M, C>) -> SMatrix<T, M, C> {
+        let mut x = *b;
+        self.forward(&mut x);
+        for i in 0..M {
+            for c in 0..C {
+                x[(i, c)] *= self.inv_d[i];
+            }
+        }
+        for c in 0..C {
+            for i in (0..M).rev() {
+                let mut v = x[(i, c)];
+                for k in (i + 1)..M {
+                    v -= self.packed[(k, i)] * x[(k, c)];
+                }
+                x[(i, c)] = v;
+            }
+        }
+        x
+    }
+
+    /// Solves $X A = B$ for `X` ($X = B A^{-1}$, the Kalman gain $K = U S^{-1}$) by
+    /// columns of length `R`: $Z L^\mathsf{T} = B$ forward, $Y = Z D^{-1}$, then $X L = Y$
+    /// backward. Every inner loop is a contiguous column update of the result.
+    #[inline]
+    pub(crate) fn solve_right<const R: usize>(&self, b: &SMatrix<T, R, M>) -> SMatrix<T, R, M> {
+        let mut x = *b;
+        for j in 0..M {
+            for k in 0..j {
+                let l = self.packed[(j, k)];
+                for i in 0..R {
+                    let v = x[(i, k)];
+                    x[(i, j)] -= v * l;
+                }
+            }
+        }
+        for j in 0..M {
+            let inv = self.inv_d[j];
+            for i in 0..R {
+                x[(i, j)] *= inv;
+            }
+        }
+        for j in (0..M).rev() {
+            for k in (j + 1)..M {
+                let l = self.packed[(k, j)];
+                for i in 0..R {
+                    let v = x[(i, k)];
+                    x[(i, j)] -= v * l;
+                }
+            }
+        }
+        x
+    }
+
+    /// The quadratic form $b^\mathsf{T} A^{-1} b = \sum_i y_i^2 / d_i$ with $L y = b$:
+    /// always $\ge 0$.
+    #[inline]
+    pub fn inverse_quadratic_form(&self, b: &SVector<T, M>) -> T {
+        let mut y = *b;
+        self.forward(&mut y);
+        // From −0, the identity of addition (folded away; +0 would cost an addition).
+        let mut q = -T::zero();
+        for i in 0..M {
+            q += y[i] * y[i] * self.inv_d[i];
+        }
+        q
+    }
+
+    /// $\ln\det A = \sum_i \ln d_i$.
+    pub fn ln_determinant(&self) -> T {
+        let mut s = T::zero();
+        for i in 0..M {
+            s += self.packed[(i, i)].ln();
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Vector3};
+
+    #[test]
+    fn ldlt_reconstructs_and_solves() {
+        let a = Matrix3::<f64>::new(4.0, 2.0, 0.6, 2.0, 5.0, 1.0, 0.6, 1.0, 3.0);
+        let f = Ldlt::new(&a, Quantity::Covariance).unwrap();
+        let l = f.l();
+        let d = Matrix3::from_diagonal(&f.d());
+        let back = l * d * l.transpose();
+        assert!((back - a).abs().max() < 1e-14);
+        let b = Vector3::new(1.0, -2.0, 0.5);
+        let x = f.solve(&b);
+        assert!((a * x - b).abs().max() < 1e-14);
+        let q = f.inverse_quadratic_form(&b);
+        assert!((q - b.dot(&x)).abs() < 1e-14);
+        let det = a.determinant();
+        assert!((f.ln_determinant() - det.ln()).abs() < 1e-13);
+    }
+
+    #[test]
+    fn ldlt_refuses_indefinite_and_singular() {
+        let a = Matrix3::<f64>::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(matches!(
+            Ldlt::new(&a, Quantity::InnovationCovariance),
+            Err(Error::NotPositiveDefinite { pivot: 1, .. })
+        ));
+        let singular = Matrix3::<f64>::new(1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(Ldlt::new(&singular, Quantity::Covariance).is_err());
+        let nan = Matrix3::new(f64::NAN, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(Ldlt::new(&nan, Quantity::Covariance).is_err());
+        // An infinite pivot, first or later, in f64 and f32.
+        let inf = Matrix3::new(1.0, 0.0, 0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0, 1.0);
+        assert!(matches!(
+            Ldlt::new(&inf, Quantity::Covariance),
+            Err(Error::NotPositiveDefinite { pivot: 1, .. })
+        ));
+        let inf32 = nalgebra::Matrix1::new(f32::INFINITY);
+        assert!(Ldlt::new(&inf32, Quantity::Covariance).is_err());
+        assert!(Ldlt::new(&nalgebra::Matrix1::new(f32::MAX), Quantity::Covariance).is_ok());
+    }
+
+    #[test]
+    fn ldlt_solves_from_the_right() {
+        use nalgebra::SMatrix;
+        let a = Matrix3::<f64>::new(4.0, 2.0, 0.6, 2.0, 5.0, 1.0, 0.6, 1.0, 3.0);
+        let f = Ldlt::new(&a, Quantity::Covariance).unwrap();
+        let b = SMatrix::<f64, 5, 3>::from_fn(|i, j| (i as f64 - 2.0) * (j as f64 + 0.5));
+        let x = f.solve_right(&b);
+        assert!((x * a - b).abs().max() < 1e-14);
+        assert!((x.transpose() - f.solve(&b.transpose())).abs().max() < 1e-14);
+    }
+
+}

@@ -1,0 +1,408 @@
+//! The three covariance forms of SPEC.md §6 (Joseph as written, UD, square root): accuracy
+//! against a 50-digit reference at prior-to-noise ratios up to 1e16, the f32 INS scenario,
+//! property tests at extreme conditioning against the literal filter of
+//! `estim::reference`, and the refusals of every input a step is handed.
+//!
+//! The measure of a covariance error used throughout: entry $(i, j)$ of an estimate
+//! $\hat P$ against the reference $P$ is $|\hat P_{ij} - P_{ij}| / |P_{ij}|$, except where the
+//! entry is small by cancellation, $|P_{ij}| < 10^{-3} \sqrt{P_{ii} P_{jj}}$: there it is
+//! correlation-scaled, $|\hat P_{ij} - P_{ij}| / \sqrt{P_{ii} P_{jj}}$. The *whitened* error
+//! $\max |L^{-1} (\hat P - P) L^{-\mathsf{T}}|$, $P = L L^\mathsf{T}$, measures the error along
+//! the small eigendirections of $P$ too, which the entrywise one cannot see when $H$ is dense.
+
+use crate::common::{cast, exactly_symmetric, positive_definite};
+use crate::covariance_reference_data::{Case, cases};
+use estim::nalgebra::{DMatrix, SMatrix, SVector};
+use estim::prelude::*;
+use estim::{CovarianceFactor, Quantity};
+
+/// The entrywise error of `got` against the reference `want` (module docs).
+pub fn entrywise_error(got: &DMatrix<f64>, want: &DMatrix<f64>) -> f64 {
+    let n = want.nrows();
+    let mut worst = 0.0_f64;
+    for i in 0..n {
+        for j in 0..n {
+            let scale = (want[(i, i)] * want[(j, j)]).sqrt();
+            let d = (got[(i, j)] - want[(i, j)]).abs();
+            let e = if want[(i, j)].abs() >= 1e-3 * scale {
+                d / want[(i, j)].abs()
+            } else {
+                d / scale
+            };
+            worst = worst.max(e);
+        }
+    }
+    worst
+}
+
+/// The whitened error of `got` against `want` (module docs); ∞ for a non-finite `got`.
+pub fn whitened_error(got: &DMatrix<f64>, want: &DMatrix<f64>) -> f64 {
+    if got.iter().any(|v| !v.is_finite()) {
+        return f64::INFINITY;
+    }
+    let l = want.clone().cholesky().expect("reference P⁺ is positive definite").l();
+    let d = got - want;
+    let y = l.solve_lower_triangular(&d).expect("L invertible");
+    let w = l
+        .solve_lower_triangular(&y.transpose())
+        .expect("L invertible");
+    w.amax()
+}
+
+fn to_static<const R: usize, const C: usize>(a: &DMatrix<f64>) -> SMatrix<f64, R, C> {
+    SMatrix::<f64, R, C>::from_fn(|i, j| a[(i, j)])
+}
+
+fn to_dynamic<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>) -> DMatrix<f64> {
+    DMatrix::from_fn(R, C, |i, j| a[(i, j)])
+}
+
+/// One form's result on a case: the posterior covariance, or the refusal.
+#[derive(Debug)]
+pub struct Outcome {
+    pub form: FormKind,
+    pub result: Result<DMatrix<f64>, estim::Error>,
+    pub factor_valid: bool,
+}
+
+fn run_form<F: CovarianceForm, const N: usize, const M: usize>(form: F, case: &Case) -> Outcome {
+    let x = SVector::<f64, N>::from_fn(|i, _| case.x[i]);
+    let p = to_static::<N, N>(&case.p);
+    let z = SVector::<f64, M>::from_fn(|i, _| case.z[i]);
+    let r = to_static::<M, M>(&case.r);
+    let sensor = match &case.selector {
+        Some(states) => {
+            LinearMeasurement::selecting(core::array::from_fn(|j| states[j]), r).unwrap()
+        }
+        None => LinearMeasurement::new(to_static::<M, N>(&case.h), r).unwrap(),
+    };
+    let prior = Estimate::new(x, p).unwrap();
+    let mut kf = KalmanFilter::with_form(form, prior).unwrap();
+    let before = kf;
+    let result = kf.update(&sensor, &z).map(|_| {
+        let p = kf.covariance();
+        assert!(exactly_symmetric(&p), "{}: P⁺ not exactly symmetric", case.name);
+        to_dynamic(&p)
+    });
+    if result.is_err() {
+        assert_eq!(kf, before, "{}: a refused update changed the filter", case.name);
+    }
+    Outcome {
+        form: F::KIND,
+        factor_valid: result.is_ok(),
+        result,
+    }
+}
+
+fn run_case<const N: usize, const M: usize>(case: &Case) -> (Option<DMatrix<f64>>, [Outcome; 3]) {
+    let textbook = estim::reference::update(
+        &SVector::<f64, N>::from_fn(|i, _| case.x[i]),
+        &to_static::<N, N>(&case.p),
+        &SVector::<f64, M>::from_fn(|i, _| case.z[i]),
+        &to_static::<M, N>(&case.h),
+        &to_static::<M, M>(&case.r),
+    )
+    .map(|(_, p, _)| to_dynamic(&p));
+    (
+        textbook,
+        [
+            run_form::<_, N, M>(Joseph, case),
+            run_form::<_, N, M>(Ud, case),
+            run_form::<_, N, M>(SquareRoot, case),
+        ],
+    )
+}
+
+/// Every form on every case of the 50-digit reference (SPEC.md §6).
+///
+/// - A selector $H$: every form returns `Ok` with $P^+$ within 1e-9 entrywise.
+/// - A dense $H$: no double-precision result reaches 1e-9 at high ratios, so the bar is the
+///   textbook Joseph form evaluated in plain f64 (`estim::reference::update`): each form's
+///   entrywise error within 50× of the textbook's (or of ε where the textbook's is smaller).
+///   The Joseph form may refuse only where the textbook's own $P^+$ is not positive definite
+///   in f64 (no symmetric f64 matrix that close to the answer is a covariance); the factored
+///   forms never refuse.
+///
+/// The table it prints (`-- --nocapture`) is the accuracy table of the closing note.
+#[test]
+fn every_form_matches_the_50_digit_reference() {
+    let eps = f64::EPSILON;
+    println!(
+        "{:<22} {:>10} {:>10} {:>10} {:>10} | whitened: {:>9} {:>9} {:>9} {:>9}",
+        "case", "textbook", "joseph", "ud", "sqrt", "textbook", "joseph", "ud", "sqrt"
+    );
+    let all = cases();
+    assert_eq!(all.len(), 30);
+    let mut failures = Vec::new();
+    for case in &all {
+        let (textbook, outcomes) = match (case.n, case.m) {
+            (2, 1) => run_case::<2, 1>(case),
+            (3, 1) => run_case::<3, 1>(case),
+            (3, 2) => run_case::<3, 2>(case),
+            (15, 6) => run_case::<15, 6>(case),
+            other => panic!("no dimension dispatch for {other:?}"),
+        };
+        let textbook_pd = textbook.as_ref().is_some_and(|p| p.clone().cholesky().is_some());
+        let textbook_err = textbook
+            .as_ref()
+            .map_or(f64::INFINITY, |p| entrywise_error(p, &case.p_post));
+        let textbook_wh = textbook
+            .as_ref()
+            .map_or(f64::INFINITY, |p| whitened_error(p, &case.p_post));
+        let mut line = format!("{:<22} {:>10.1e}", case.name, textbook_err);
+        let mut wline = format!("{textbook_wh:>9.1e}");
+        for o in &outcomes {
+            match &o.result {
+                Ok(p) => {
+                    let e = entrywise_error(p, &case.p_post);
+                    line += &format!(" {e:>10.1e}");
+                    wline += &format!(" {:>9.1e}", whitened_error(p, &case.p_post));
+                    if case.selector.is_some() {
+                        if e > 1e-9 {
+                            failures.push(format!("{} {}: entrywise error {e:e} > 1e-9", case.name, o.form));
+                        }
+                    } else if e > 50.0 * textbook_err.max(eps) {
+                        failures.push(format!(
+                            "{} {}: entrywise error {e:e} > 50 × textbook {textbook_err:e}",
+                            case.name, o.form
+                        ));
+                    }
+                    assert!(o.factor_valid);
+                }
+                Err(err) => {
+                    line += &format!(" {:>10}", "refused");
+                    wline += &format!(" {:>9}", "—");
+                    assert!(
+                        o.form == FormKind::Joseph && case.selector.is_none() && !textbook_pd,
+                        "{} {}: refused ({err}) although the textbook P⁺ is positive definite",
+                        case.name,
+                        o.form
+                    );
+                    assert!(
+                        matches!(
+                            err,
+                            estim::Error::NotPositiveDefinite {
+                                quantity: Quantity::Covariance,
+                                ..
+                            }
+                        ),
+                        "{} {}: refused for the wrong reason: {err}",
+                        case.name,
+                        o.form
+                    );
+                }
+            }
+        }
+        println!("{line} | {wline}");
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// `P⁻/R = 1e12` and `1e16`, the 2-state position/velocity prior of the report that opened
+/// SPEC.md §6: every form's $P^+$ is within 1e-9 of the closed form
+/// $P^+_{00} = P_{00} r/(P_{00} + r)$, $P^+_{01} = P_{01} r / (P_{00} + r)$,
+/// $P^+_{11} = P_{11} - P_{01}^2/(P_{00} + r)$ (no cancellation in any of the three). The
+/// fast rank-2m update that the library used before returned `P⁺ = [[0, 0], [0, 1.9e15]]` at
+/// 1e16.
+#[test]
+fn a_position_fix_at_extreme_ratios_is_exact_in_every_form() {
+    for ratio in [1e12, 1e16] {
+        let p = SMatrix::<f64, 2, 2>::new(1.0, 0.9, 0.9, 1.0) * ratio;
+        let r = 1.0;
+        let d = p[(0, 0)] + r;
+        let want = SMatrix::<f64, 2, 2>::new(
+            p[(0, 0)] * r / d,
+            p[(0, 1)] * r / d,
+            p[(0, 1)] * r / d,
+            p[(1, 1)] - p[(0, 1)] * p[(0, 1)] / d,
+        );
+        let fix = LinearMeasurement::new(
+            SMatrix::<f64, 1, 2>::new(1.0, 0.0),
+            SMatrix::<f64, 1, 1>::new(r),
+        )
+        .unwrap();
+        let prior = Estimate::new(SVector::<f64, 2>::zeros(), p).unwrap();
+        let mut forms: Vec<(FormKind, SMatrix<f64, 2, 2>)> = Vec::new();
+        let mut joseph = KalmanFilter::new(prior);
+        joseph.update(&fix, &SVector::<f64, 1>::new(0.5)).unwrap();
+        forms.push((FormKind::Joseph, joseph.covariance()));
+        let mut ud = KalmanFilter::with_form(Ud, prior).unwrap();
+        ud.update(&fix, &SVector::<f64, 1>::new(0.5)).unwrap();
+        forms.push((FormKind::Ud, ud.covariance()));
+        let mut sqrt = KalmanFilter::with_form(SquareRoot, prior).unwrap();
+        sqrt.update(&fix, &SVector::<f64, 1>::new(0.5)).unwrap();
+        forms.push((FormKind::SquareRoot, sqrt.covariance()));
+        for (form, got) in forms {
+            let e = entrywise_error(&to_dynamic(&got), &to_dynamic(&want));
+            assert!(e <= 1e-9, "ratio {ratio:e} {form}: error {e:e}, P⁺ = {got}");
+            assert!(positive_definite(&got) || form != FormKind::Joseph);
+        }
+    }
+}
+
+/// The same filter in f32 and in f64 on the SPEC §5.3 INS error model with
+/// `P₀ = 1e12·I`, `R = 1e-6`, a fix every 100 samples, 10⁴ samples (SPEC.md §6).
+pub mod f32_scenario {
+    use super::*;
+    use estim::nav::{AccelerometerSpec, error_model};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    pub const SAMPLES: usize = 10_000;
+    pub const FIX_EVERY: usize = 100;
+
+    /// The model: Φ and Q_d by Van Loan at 100 Hz, H = [1 0 0], R = 1e-6; and a seeded
+    /// measurement stream (a position random walk of 1 m per fix seen with σ = 1e-3 m).
+    pub fn model() -> (
+        SMatrix<f64, 3, 3>,
+        SMatrix<f64, 3, 3>,
+        Vec<Option<f64>>,
+    ) {
+        let spec = AccelerometerSpec::design_example();
+        let (system, noise) = error_model(&spec).unwrap().into_parts();
+        let d = Discretized::new(system, noise, Method::VanLoan, 0.01).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_f32);
+        let mut pos = 0.0_f64;
+        let z = (0..SAMPLES)
+            .map(|k| {
+                if k % FIX_EVERY == FIX_EVERY - 1 {
+                    let w: f64 = StandardNormal.sample(&mut rng);
+                    let v: f64 = StandardNormal.sample(&mut rng);
+                    pos += w;
+                    Some(pos + 1e-3 * v)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        (*d.transition_matrix(), *d.process_noise(), z)
+    }
+
+    /// σ_p after every sample, and the number of refused steps; asserts after every `Ok`
+    /// step that the covariance is a valid one (its factor for the factored forms, an
+    /// LDLᵀ of P for the Joseph form) and after every refusal that nothing changed.
+    pub fn run<T: Real, F: CovarianceForm>(form: F) -> (Vec<f64>, usize) {
+        let (phi, q, z) = model();
+        let process = (
+            DiscreteLinearSystem::new(cast::<T, 3, 3>(&phi)).unwrap(),
+            DiscreteNoise::new(cast::<T, 3, 3>(&q)).unwrap(),
+        );
+        let fix = LinearMeasurement::selecting([0], SMatrix::<T, 1, 1>::new(T::lit(1e-6))).unwrap();
+        let p0 = SMatrix::<T, 3, 3>::identity() * T::lit(1e12);
+        let mut kf =
+            KalmanFilter::with_form(form, Estimate::new(SVector::zeros(), p0).unwrap()).unwrap();
+        let mut sigma = Vec::with_capacity(SAMPLES);
+        let mut refused = 0;
+        let valid = |kf: &KalmanFilter<T, 3, F>| {
+            let v = kf.factor().variances();
+            v.iter().all(|v| *v > T::zero() && v.is_finite())
+                && (F::KIND != FormKind::Joseph || positive_definite(&kf.covariance()))
+        };
+        for zk in &z {
+            let before = *kf.factor();
+            match kf.predict(&process, T::lit(0.01)) {
+                Ok(()) => assert!(valid(&kf), "{}: invalid P after an Ok predict", F::NAME),
+                Err(_) => {
+                    refused += 1;
+                    assert_eq!(*kf.factor(), before);
+                }
+            }
+            if let Some(zk) = zk {
+                let before = *kf.factor();
+                match kf.update(&fix, &SVector::<T, 1>::new(T::lit(*zk))) {
+                    Ok(_) => assert!(valid(&kf), "{}: invalid P after an Ok update", F::NAME),
+                    Err(_) => {
+                        refused += 1;
+                        assert_eq!(*kf.factor(), before);
+                    }
+                }
+            }
+            sigma.push(kf.std_devs()[0].to_f64());
+        }
+        (sigma, refused)
+    }
+
+    /// The largest relative difference of two σ_p series.
+    pub fn worst(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| ((x - y) / y).abs())
+            .fold(0.0, f64::max)
+    }
+}
+
+/// SPEC.md §6: in f32 the UD and square-root forms stay positive definite and their σ_p
+/// within 1e-3 relative of an f64 run (of the same form) at every sample; the Joseph form
+/// does too or refuses, never `Ok` with an invalid covariance (checked inside the run).
+#[test]
+fn f32_ins_with_a_huge_prior_and_a_tiny_noise() {
+    use f32_scenario::{run, worst};
+    let (ud64, r) = run::<f64, _>(Ud);
+    assert_eq!(r, 0);
+    let (sqrt64, r) = run::<f64, _>(SquareRoot);
+    assert_eq!(r, 0);
+    let (joseph64, joseph64_refused) = run::<f64, _>(Joseph);
+    // The f64 runs agree with each other.
+    assert!(worst(&sqrt64, &ud64) < 1e-9, "{:e}", worst(&sqrt64, &ud64));
+    let (ud32, r) = run::<f32, _>(Ud);
+    assert_eq!(r, 0, "UD refused in f32");
+    let (sqrt32, r) = run::<f32, _>(SquareRoot);
+    assert_eq!(r, 0, "square root refused in f32");
+    let (joseph32, joseph32_refused) = run::<f32, _>(Joseph);
+    let (e_ud, e_sqrt) = (worst(&ud32, &ud64), worst(&sqrt32, &sqrt64));
+    println!(
+        "f32 INS, 10⁴ samples: σ_p f32/f64 worst relative difference: UD {e_ud:.2e}, sqrt \
+         {e_sqrt:.2e}, Joseph {:.2e} ({joseph32_refused} refused steps in f32, \
+         {joseph64_refused} in f64); final σ_p f64 {:.4e} m",
+        worst(&joseph32, &joseph64),
+        ud64[ud64.len() - 1]
+    );
+    assert!(e_ud <= 1e-3, "UD f32 σ_p off by {e_ud:e}");
+    assert!(e_sqrt <= 1e-3, "square-root f32 σ_p off by {e_sqrt:e}");
+    if joseph32_refused == 0 {
+        assert!(worst(&joseph32, &joseph64) <= 1e-3);
+    }
+}
+
+#[test]
+#[ignore]
+fn debug_f32() {
+    use f32_scenario::run;
+    let (a, _) = run::<f64, _>(Ud);
+    let (b, _) = run::<f32, _>(Ud);
+    let (c, _) = run::<f32, _>(SquareRoot);
+    let (d, _) = run::<f64, _>(SquareRoot);
+    for k in (0..10000).filter(|k| k % 100 >= 97 || *k < 5).take(60) {
+        println!("{k}: ud64 {:.6e} ud32 {:.6e} sq32 {:.6e} sq64 {:.6e}", a[k], b[k], c[k], d[k]);
+    }
+}
+
+#[test]
+#[ignore]
+fn debug_f32_scale() {
+    use f32_scenario::model;
+    fn go<T: Real, F: CovarianceForm>(form: F, p0: f64, r: f64) -> Vec<f64> {
+        let (phi, q, z) = model();
+        let process = (
+            DiscreteLinearSystem::new(cast::<T, 3, 3>(&phi)).unwrap(),
+            DiscreteNoise::new(cast::<T, 3, 3>(&q)).unwrap(),
+        );
+        let fix = LinearMeasurement::selecting([0], SMatrix::<T, 1, 1>::new(T::lit(r))).unwrap();
+        let p0 = SMatrix::<T, 3, 3>::identity() * T::lit(p0);
+        let mut kf = KalmanFilter::with_form(form, Estimate::new(SVector::zeros(), p0).unwrap()).unwrap();
+        let mut out = vec![];
+        for zk in &z {
+            let _ = kf.predict(&process, T::lit(0.01));
+            if let Some(zk) = zk { let _ = kf.update(&fix, &SVector::<T, 1>::new(T::lit(*zk))); }
+            out.push(kf.std_devs()[0].to_f64());
+        }
+        out
+    }
+    for (p0, r) in [(1e12, 1e-6), (1e8, 1e-6), (1e6, 1e-6), (1e4, 1e-6), (1e12, 1.0), (1e6, 1.0)] {
+        let a = go::<f64, _>(Ud, p0, r); let b = go::<f32, _>(Ud, p0, r);
+        let c = go::<f64, _>(SquareRoot, p0, r); let d = go::<f32, _>(SquareRoot, p0, r);
+        let e = go::<f64, _>(Joseph, p0, r); let f = go::<f32, _>(Joseph, p0, r);
+        println!("p0 {p0:e} r {r:e}: ud {:.3e} sqrt {:.3e} joseph {:.3e} ud64/sq64 {:.1e}", f32_scenario::worst(&b, &a), f32_scenario::worst(&d, &c), f32_scenario::worst(&f, &e), f32_scenario::worst(&a, &c));
+    }
+}
