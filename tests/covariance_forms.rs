@@ -35,12 +35,16 @@ pub fn entrywise_error(got: &DMatrix<f64>, want: &DMatrix<f64>) -> f64 {
     worst
 }
 
-/// The whitened error of `got` against `want` (module docs); ∞ for a non-finite `got`.
+/// The whitened error of `got` against `want` (module docs); ∞ for a non-finite `got`, NaN
+/// where the reference rounded to f64 has no Cholesky factor (cond(P⁺) > 1/ε).
 pub fn whitened_error(got: &DMatrix<f64>, want: &DMatrix<f64>) -> f64 {
     if got.iter().any(|v| !v.is_finite()) {
         return f64::INFINITY;
     }
-    let l = want.clone().cholesky().expect("reference P⁺ is positive definite").l();
+    let Some(chol) = want.clone().cholesky() else {
+        return f64::NAN;
+    };
+    let l = chol.l();
     let d = got - want;
     let y = l.solve_lower_triangular(&d).expect("L invertible");
     let w = l
@@ -365,44 +369,3 @@ fn f32_ins_with_a_huge_prior_and_a_tiny_noise() {
     }
 }
 
-#[test]
-#[ignore]
-fn debug_f32() {
-    use f32_scenario::run;
-    let (a, _) = run::<f64, _>(Ud);
-    let (b, _) = run::<f32, _>(Ud);
-    let (c, _) = run::<f32, _>(SquareRoot);
-    let (d, _) = run::<f64, _>(SquareRoot);
-    for k in (0..10000).filter(|k| k % 100 >= 97 || *k < 5).take(60) {
-        println!("{k}: ud64 {:.6e} ud32 {:.6e} sq32 {:.6e} sq64 {:.6e}", a[k], b[k], c[k], d[k]);
-    }
-}
-
-#[test]
-#[ignore]
-fn debug_f32_scale() {
-    use f32_scenario::model;
-    fn go<T: Real, F: CovarianceForm>(form: F, p0: f64, r: f64) -> Vec<f64> {
-        let (phi, q, z) = model();
-        let process = (
-            DiscreteLinearSystem::new(cast::<T, 3, 3>(&phi)).unwrap(),
-            DiscreteNoise::new(cast::<T, 3, 3>(&q)).unwrap(),
-        );
-        let fix = LinearMeasurement::selecting([0], SMatrix::<T, 1, 1>::new(T::lit(r))).unwrap();
-        let p0 = SMatrix::<T, 3, 3>::identity() * T::lit(p0);
-        let mut kf = KalmanFilter::with_form(form, Estimate::new(SVector::zeros(), p0).unwrap()).unwrap();
-        let mut out = vec![];
-        for zk in &z {
-            let _ = kf.predict(&process, T::lit(0.01));
-            if let Some(zk) = zk { let _ = kf.update(&fix, &SVector::<T, 1>::new(T::lit(*zk))); }
-            out.push(kf.std_devs()[0].to_f64());
-        }
-        out
-    }
-    for (p0, r) in [(1e12, 1e-6), (1e8, 1e-6), (1e6, 1e-6), (1e4, 1e-6), (1e12, 1.0), (1e6, 1.0)] {
-        let a = go::<f64, _>(Ud, p0, r); let b = go::<f32, _>(Ud, p0, r);
-        let c = go::<f64, _>(SquareRoot, p0, r); let d = go::<f32, _>(SquareRoot, p0, r);
-        let e = go::<f64, _>(Joseph, p0, r); let f = go::<f32, _>(Joseph, p0, r);
-        println!("p0 {p0:e} r {r:e}: ud {:.3e} sqrt {:.3e} joseph {:.3e} ud64/sq64 {:.1e}", f32_scenario::worst(&b, &a), f32_scenario::worst(&d, &c), f32_scenario::worst(&f, &e), f32_scenario::worst(&a, &c));
-    }
-}

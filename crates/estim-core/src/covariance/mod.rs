@@ -290,6 +290,24 @@ impl<T: Real, const N: usize> NoiseFactor<T, N> {
     }
 }
 
+/// The working precision of the factored forms' time updates: `T` widened to `f64` (a
+/// no-op for `f64`). Orthogonalizing in `f32` loses the smallest variances when the largest
+/// are $10^{18}$ times larger (see [`UdFactor`]'s predict); the factors are stored in `T`.
+#[inline(always)]
+pub(crate) fn widen<T: Real, const R: usize, const C: usize>(
+    a: &SMatrix<T, R, C>,
+) -> SMatrix<f64, R, C> {
+    a.map(|v| v.to_f64())
+}
+
+/// `f64` rounded back to `T` (a no-op for `f64`).
+#[inline(always)]
+pub(crate) fn narrow<T: Real, const R: usize, const C: usize>(
+    a: &SMatrix<f64, R, C>,
+) -> SMatrix<T, R, C> {
+    a.map(T::lit)
+}
+
 /// The error of a step whose result is not a covariance: the pivot that failed.
 #[cold]
 #[inline(never)]

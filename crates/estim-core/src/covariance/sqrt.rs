@@ -1,7 +1,10 @@
 //! The square-root form: $P = S S^\mathsf{T}$, $S$ lower triangular (SPEC.md §6).
 
 use super::ud::innovation_refusal;
-use super::{CovarianceFactor, NoiseFactor, decorrelate, not_positive_definite, sealed, usable_pivot};
+use super::{
+    CovarianceFactor, NoiseFactor, decorrelate, narrow, not_positive_definite, sealed,
+    usable_pivot, widen,
+};
 use crate::linalg::{Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower};
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
@@ -106,7 +109,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
     /// $S^- = R^\mathsf{T}$ with the signs of its columns made positive:
     /// $S^- S^{-\mathsf{T}} = \Phi S S^\mathsf{T} \Phi^\mathsf{T} + G D_q G^\mathsf{T}$.
     /// For a diagonal $Q_d$ the lower block starts diagonal and fills only above its
-    /// diagonal, so the reflections skip its zero rows.
+    /// diagonal, so the reflections skip its zero rows. The reflections run in `f64` whatever
+    /// `T` is, as the UD form's MWGS does (in the f32 INS scenario of SPEC.md §6, σ_p is off by
+    /// 1e-2 with them in `f32`).
     fn predict(
         &mut self,
         state: &SVector<T, N>,
@@ -115,60 +120,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         _tail: usize,
     ) -> Result<(), Error> {
         let g = *self.noise.of(q)?;
-        let diagonal_noise = g.u == SMatrix::<T, N, N>::identity();
-        let mut top = (phi * self.s).transpose();
-        let mut bottom = g.u.transpose();
-        for k in 0..N {
-            let root = g.d[k].sqrt();
-            for i in 0..N {
-                bottom[(k, i)] *= root;
-            }
-        }
-        let mut r = SMatrix::<T, N, N>::zeros();
-        for i in 0..N {
-            let rows = if diagonal_noise { i + 1 } else { N };
-            // x = column i below the diagonal: top rows i.., bottom rows ..rows.
-            let mut sigma2 = T::zero();
-            for k in i..N {
-                sigma2 += top[(k, i)] * top[(k, i)];
-            }
-            for k in 0..rows {
-                sigma2 += bottom[(k, i)] * bottom[(k, i)];
-            }
-            let sigma = sigma2.sqrt();
-            if !usable_pivot(sigma) {
-                return Err(refusal(i, sigma));
-            }
-            let x0 = top[(i, i)];
-            let alpha = if x0 > T::zero() { -sigma } else { sigma };
-            // v = x − α e₀, β = 1 / (σ (σ + |x₀|)).
-            top[(i, i)] = x0 - alpha;
-            let beta = T::one() / (sigma * (sigma + x0.abs()));
-            for c in (i + 1)..N {
-                let mut t = T::zero();
-                for k in i..N {
-                    t += top[(k, i)] * top[(k, c)];
-                }
-                for k in 0..rows {
-                    t += bottom[(k, i)] * bottom[(k, c)];
-                }
-                let t = t * beta;
-                for k in i..N {
-                    let v = top[(k, i)];
-                    top[(k, c)] -= t * v;
-                }
-                for k in 0..rows {
-                    let v = bottom[(k, i)];
-                    bottom[(k, c)] -= t * v;
-                }
-            }
-            // Row i of R, sign-normalized: S⁻ column i.
-            let sign = if alpha < T::zero() { -T::one() } else { T::one() };
-            r[(i, i)] = alpha * sign;
-            for c in (i + 1)..N {
-                r[(c, i)] = top[(i, c)] * sign;
-            }
-        }
+        let s = householder(&widen(phi), &widen(&self.s), &widen(&g.u), &widen(&g.d))
+            .map_err(|(i, sigma)| refusal(i, sigma))?;
+        let r = narrow::<T, N, N>(&s);
         finish(self, r, state, -T::zero())
     }
 
@@ -291,10 +245,76 @@ fn finish<T: Real, const N: usize>(
     Ok(())
 }
 
+/// The Householder triangularization of the time update in `f64` (see
+/// [`CholeskyFactor::predict`]): $S^-$ with a positive diagonal, or the first column whose
+/// norm is not positive and finite.
+fn householder<const N: usize>(
+    phi: &SMatrix<f64, N, N>,
+    s_prior: &SMatrix<f64, N, N>,
+    g: &SMatrix<f64, N, N>,
+    d_noise: &SVector<f64, N>,
+) -> Result<SMatrix<f64, N, N>, (usize, f64)> {
+    let diagonal_noise = *g == SMatrix::<f64, N, N>::identity();
+    let mut top = (phi * s_prior).transpose();
+    let mut bottom = g.transpose();
+    for k in 0..N {
+        let root = d_noise[k].sqrt();
+        for i in 0..N {
+            bottom[(k, i)] *= root;
+        }
+    }
+    let mut r = SMatrix::<f64, N, N>::zeros();
+    for i in 0..N {
+        let rows = if diagonal_noise { i + 1 } else { N };
+        // x = column i below the diagonal: top rows i.., bottom rows ..rows.
+        let mut sigma2 = 0.0;
+        for k in i..N {
+            sigma2 += top[(k, i)] * top[(k, i)];
+        }
+        for k in 0..rows {
+            sigma2 += bottom[(k, i)] * bottom[(k, i)];
+        }
+        let sigma = sigma2.sqrt();
+        if !usable_pivot(sigma) {
+            return Err((i, sigma));
+        }
+        let x0 = top[(i, i)];
+        let alpha = if x0 > 0.0 { -sigma } else { sigma };
+        // v = x − α e₀, β = 1 / (σ (σ + |x₀|)).
+        top[(i, i)] = x0 - alpha;
+        let beta = 1.0 / (sigma * (sigma + x0.abs()));
+        for c in (i + 1)..N {
+            let mut t = 0.0;
+            for k in i..N {
+                t += top[(k, i)] * top[(k, c)];
+            }
+            for k in 0..rows {
+                t += bottom[(k, i)] * bottom[(k, c)];
+            }
+            let t = t * beta;
+            for k in i..N {
+                let v = top[(k, i)];
+                top[(k, c)] -= t * v;
+            }
+            for k in 0..rows {
+                let v = bottom[(k, i)];
+                bottom[(k, c)] -= t * v;
+            }
+        }
+        // Row i of R, sign-normalized: S⁻ column i.
+        let sign = if alpha < 0.0 { -1.0 } else { 1.0 };
+        r[(i, i)] = alpha * sign;
+        for c in (i + 1)..N {
+            r[(c, i)] = top[(i, c)] * sign;
+        }
+    }
+    Ok(r)
+}
+
 /// A column of the time-update array whose norm is not usable.
 #[cold]
 #[inline(never)]
-fn refusal<T: Real>(pivot: usize, value: T) -> Error {
+fn refusal(pivot: usize, value: f64) -> Error {
     if value.is_finite() {
         not_positive_definite(pivot, value)
     } else {

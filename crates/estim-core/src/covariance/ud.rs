@@ -1,7 +1,10 @@
 //! The UD form: $P = L D L^\mathsf{T}$, Bierman's $U D U^\mathsf{T}$ in the reverse state
 //! order (SPEC.md §6; Bierman 1977, ch. V–VI).
 
-use super::{CovarianceFactor, NoiseFactor, decorrelate, not_positive_definite, sealed, usable_pivot};
+use super::{
+    CovarianceFactor, NoiseFactor, decorrelate, narrow, not_positive_definite, sealed,
+    usable_pivot, widen,
+};
 use crate::linalg::{Udu, entry_sum, first_non_finite, is_finite, ldl, mirror_lower};
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
@@ -117,8 +120,12 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
     ///   w_i \leftarrow w_i - L^-\_{ij} w_j \quad (i > j),$$
     /// so that $W \bar D W^\mathsf{T} = \Phi P \Phi^\mathsf{T} + Q_d = L^- D^- L^{-\mathsf{T}}$.
     /// Every $D^-\_j$ is a sum of non-negative terms; one that is not positive, finite and
-    /// normal refuses the step. The rows are kept as columns of $W^\mathsf{T}$ (contiguous),
-    /// and the $G$ part of row $i$ stays zero after column $i$.
+    /// normal refuses the step. The orthogonalization runs in `f64` whatever `T` is
+    /// ([`widen`]): in `f32` the rounding of $w_i - L^-\_{ij} w_j$ is weighted by the largest
+    /// variances, which at $P/R = 10^{18}$ swamps the smallest $D^-\_j$ (σ_p then off by a
+    /// factor 16 in the f32 INS scenario of SPEC.md §6; with the f64 accumulation, 3e-6).
+    /// Bierman's own single-precision filters accumulated their inner products in double
+    /// precision for the same reason.
     fn predict(
         &mut self,
         state: &SVector<T, N>,
@@ -127,47 +134,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         _tail: usize,
     ) -> Result<(), Error> {
         let g = *self.noise.of(q)?;
-        // Columns i of `wa` and `wb` are the two halves of row i of W.
-        let mut wa = (phi * self.l).transpose();
-        let mut wb = g.u.transpose();
-        let mut l = SMatrix::<T, N, N>::identity();
-        let mut d = SVector::<T, N>::zeros();
-        for j in 0..N {
-            // c = D̄ w_j, D⁻_j = w_j · c; row j's G part is zero after column j.
-            let ca = SVector::<T, N>::from_fn(|k, _| self.d[k] * wa[(k, j)]);
-            let cb = SVector::<T, N>::from_fn(|k, _| g.d[k] * wb[(k, j)]);
-            let mut dj = T::zero();
-            for k in 0..N {
-                dj += wa[(k, j)] * ca[k];
-            }
-            for k in 0..=j {
-                dj += wb[(k, j)] * cb[k];
-            }
-            if !usable_pivot(dj) {
-                return Err(refusal(j, dj));
-            }
-            d[j] = dj;
-            let inv = T::one() / dj;
-            for i in (j + 1)..N {
-                let mut v = T::zero();
-                for k in 0..N {
-                    v += wa[(k, i)] * ca[k];
-                }
-                for k in 0..=j {
-                    v += wb[(k, i)] * cb[k];
-                }
-                let lij = v * inv;
-                l[(i, j)] = lij;
-                for k in 0..N {
-                    let w = wa[(k, j)];
-                    wa[(k, i)] -= lij * w;
-                }
-                for k in 0..=j {
-                    let w = wb[(k, j)];
-                    wb[(k, i)] -= lij * w;
-                }
-            }
-        }
+        let (l, d) = mwgs(&widen(phi), &widen(&self.l), &widen(&self.d), &widen(&g.u), &widen(&g.d))
+            .map_err(|(j, dj)| refusal(j, dj))?;
+        let (l, d) = (narrow::<T, N, N>(&l), narrow::<T, N, 1>(&d));
         finish(self, l, d, state, -T::zero())
     }
 
@@ -295,10 +264,65 @@ fn finish<T: Real, const N: usize>(
     Ok(())
 }
 
+/// Thornton's MWGS in `f64` (see [`UdFactor::predict`]): the factor $(L^-, D^-)$ of
+/// $W \bar D W^\mathsf{T}$ with $W = [\Phi L\ \ G]$, $\bar D = \mathrm{diag}(D, D_q)$, or the
+/// first pivot that is not positive and finite. The rows of $W$ are kept as columns of
+/// $W^\mathsf{T}$ (contiguous), and the $G$ part of row $i$ stays zero after column $i$.
+fn mwgs<const N: usize>(
+    phi: &SMatrix<f64, N, N>,
+    l_prior: &SMatrix<f64, N, N>,
+    d_prior: &SVector<f64, N>,
+    g: &SMatrix<f64, N, N>,
+    d_noise: &SVector<f64, N>,
+) -> Result<(SMatrix<f64, N, N>, SVector<f64, N>), (usize, f64)> {
+    // Columns i of `wa` and `wb` are the two halves of row i of W.
+    let mut wa = (phi * l_prior).transpose();
+    let mut wb = g.transpose();
+    let mut l = SMatrix::<f64, N, N>::identity();
+    let mut d = SVector::<f64, N>::zeros();
+    for j in 0..N {
+        // c = D̄ w_j, D⁻_j = w_j · c.
+        let ca = SVector::<f64, N>::from_fn(|k, _| d_prior[k] * wa[(k, j)]);
+        let cb = SVector::<f64, N>::from_fn(|k, _| d_noise[k] * wb[(k, j)]);
+        let mut dj = 0.0;
+        for k in 0..N {
+            dj += wa[(k, j)] * ca[k];
+        }
+        for k in 0..=j {
+            dj += wb[(k, j)] * cb[k];
+        }
+        if !usable_pivot(dj) {
+            return Err((j, dj));
+        }
+        d[j] = dj;
+        let inv = 1.0 / dj;
+        for i in (j + 1)..N {
+            let mut v = 0.0;
+            for k in 0..N {
+                v += wa[(k, i)] * ca[k];
+            }
+            for k in 0..=j {
+                v += wb[(k, i)] * cb[k];
+            }
+            let lij = v * inv;
+            l[(i, j)] = lij;
+            for k in 0..N {
+                let w = wa[(k, j)];
+                wa[(k, i)] -= lij * w;
+            }
+            for k in 0..=j {
+                let w = wb[(k, j)];
+                wb[(k, i)] -= lij * w;
+            }
+        }
+    }
+    Ok((l, d))
+}
+
 /// A pivot of MWGS that is not usable.
 #[cold]
 #[inline(never)]
-fn refusal<T: Real>(pivot: usize, value: T) -> Error {
+fn refusal(pivot: usize, value: f64) -> Error {
     if value.is_finite() {
         not_positive_definite(pivot, value)
     } else {
