@@ -85,11 +85,19 @@ fn run_form<F: CovarianceForm, const N: usize, const M: usize>(form: F, case: &C
     let before = kf;
     let result = kf.update(&sensor, &z).map(|_| {
         let p = kf.covariance();
-        assert!(exactly_symmetric(&p), "{}: P⁺ not exactly symmetric", case.name);
+        assert!(
+            exactly_symmetric(&p),
+            "{}: P⁺ not exactly symmetric",
+            case.name
+        );
         to_dynamic(&p)
     });
     if result.is_err() {
-        assert_eq!(kf, before, "{}: a refused update changed the filter", case.name);
+        assert_eq!(
+            kf, before,
+            "{}: a refused update changed the filter",
+            case.name
+        );
     }
     Outcome {
         form: F::KIND,
@@ -146,7 +154,9 @@ fn every_form_matches_the_50_digit_reference() {
             (15, 6) => run_case::<15, 6>(case),
             other => panic!("no dimension dispatch for {other:?}"),
         };
-        let textbook_pd = textbook.as_ref().is_some_and(|p| p.clone().cholesky().is_some());
+        let textbook_pd = textbook
+            .as_ref()
+            .is_some_and(|p| p.clone().cholesky().is_some());
         let textbook_err = textbook
             .as_ref()
             .map_or(f64::INFINITY, |p| entrywise_error(p, &case.p_post));
@@ -163,7 +173,10 @@ fn every_form_matches_the_50_digit_reference() {
                     wline += &format!(" {:>9.1e}", whitened_error(p, &case.p_post));
                     if case.selector.is_some() {
                         if e > 1e-9 {
-                            failures.push(format!("{} {}: entrywise error {e:e} > 1e-9", case.name, o.form));
+                            failures.push(format!(
+                                "{} {}: entrywise error {e:e} > 1e-9",
+                                case.name, o.form
+                            ));
                         }
                     } else if e > 50.0 * textbook_err.max(eps) {
                         failures.push(format!(
@@ -258,15 +271,11 @@ pub mod f32_scenario {
 
     /// The model: Φ and Q_d by Van Loan at 100 Hz, H = [1 0 0], R = 1e-6; and a seeded
     /// measurement stream (a position random walk of 1 m per fix seen with σ = 1e-3 m).
-    pub fn model() -> (
-        SMatrix<f64, 3, 3>,
-        SMatrix<f64, 3, 3>,
-        Vec<Option<f64>>,
-    ) {
+    pub fn model() -> (SMatrix<f64, 3, 3>, SMatrix<f64, 3, 3>, Vec<Option<f64>>) {
         let spec = AccelerometerSpec::design_example();
         let (system, noise) = error_model(&spec).unwrap().into_parts();
         let d = Discretized::new(system, noise, Method::VanLoan, 0.01).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_f32);
+        let mut rng = ChaCha8Rng::seed_from_u64(0x05ee_df32);
         let mut pos = 0.0_f64;
         let z = (0..SAMPLES)
             .map(|k| {
@@ -368,4 +377,3 @@ fn f32_ins_with_a_huge_prior_and_a_tiny_noise() {
         assert!(worst(&joseph32, &joseph64) <= 1e-3);
     }
 }
-

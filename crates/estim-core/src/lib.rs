@@ -91,8 +91,8 @@ pub mod prelude {
         DiscreteNoise, Error, Estimate, Innovation, KalmanFilter, LinearMeasurement,
         MeasurementModel, NoiseModel, Posterior, ProcessModel, Real, Step, SystemModel,
     };
-    pub use crate::{Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan};
     pub use crate::{CovarianceForm, FormKind, Joseph, SquareRoot, Ud};
+    pub use crate::{Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan};
     pub use crate::{ExtendedKalmanFilter, FilterRecord, rts_smooth_into};
     #[cfg(feature = "alloc")]
     pub use crate::{ForwardPass, rts_smooth};

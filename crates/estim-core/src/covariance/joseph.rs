@@ -60,9 +60,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
         r: &SMatrix<T, M, M>,
     ) -> SMatrix<T, M, M> {
         let mut u = SMatrix::<T, N, M>::zeros();
-        product_columns::<T, N, N, M>(&self.p, |l, k| h[(k, l)], false, |i, k, v| {
-            u[(i, k)] = v
-        });
+        product_columns::<T, N, N, M>(&self.p, |l, k| h[(k, l)], false, |i, k, v| u[(i, k)] = v);
         lower_hu_plus_r(h, &u, r)
     }
 
@@ -138,9 +136,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
                 (s, rounding_floor::<T, N, M>(&weights, r))
             }
             None => {
-                product_columns::<T, N, N, M>(p, |l, k| h[(k, l)], false, |i, k, v| {
-                    u[(i, k)] = v
-                });
+                product_columns::<T, N, N, M>(p, |l, k| h[(k, l)], false, |i, k, v| u[(i, k)] = v);
                 (lower_hu_plus_r(h, &u, r), pivot_floor(h, p, r))
             }
         };
@@ -161,24 +157,35 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
                 }
             }
             None => {
-                product_columns::<T, N, M, N>(&k, |l, j| h[(l, j)], false, |i, j, v| {
-                    a[(i, j)] -= v
-                });
+                product_columns::<T, N, M, N>(
+                    &k,
+                    |l, j| h[(l, j)],
+                    false,
+                    |i, j, v| a[(i, j)] -= v,
+                );
             }
         }
         // B = A P⁻ in full, then the lower triangle of B Aᵀ + (K R) Kᵀ.
         let mut b = SMatrix::<T, N, N>::zeros();
         product_columns::<T, N, N, N>(&a, |l, j| p[(l, j)], false, |i, j, v| b[(i, j)] = v);
         let mut kr = SMatrix::<T, N, M>::zeros();
-        product_columns::<T, N, M, M>(&k, |l, j| r[(l.max(j), l.min(j))], false, |i, j, v| {
-            kr[(i, j)] = v
-        });
+        product_columns::<T, N, M, M>(
+            &k,
+            |l, j| r[(l.max(j), l.min(j))],
+            false,
+            |i, j, v| kr[(i, j)] = v,
+        );
         let mut next = SMatrix::<T, N, N>::zeros();
-        product_columns::<T, N, N, N>(&b, |l, j| a[(j, l)], true, |i, j, v| {
-            if i >= j {
-                next[(i, j)] = v;
-            }
-        });
+        product_columns::<T, N, N, N>(
+            &b,
+            |l, j| a[(j, l)],
+            true,
+            |i, j, v| {
+                if i >= j {
+                    next[(i, j)] = v;
+                }
+            },
+        );
         let check = product_columns_checked::<T, N, M, N>(
             &kr,
             |l, j| k[(j, l)],
@@ -211,11 +218,16 @@ fn lower_hu_plus_r<T: Real, const N: usize, const M: usize>(
     r: &SMatrix<T, M, M>,
 ) -> SMatrix<T, M, M> {
     let mut s = SMatrix::<T, M, M>::zeros();
-    product_columns::<T, M, N, M>(h, |l, j| u[(l, j)], true, |i, j, v| {
-        if i >= j {
-            s[(i, j)] = v + r[(i, j)];
-        }
-    });
+    product_columns::<T, M, N, M>(
+        h,
+        |l, j| u[(l, j)],
+        true,
+        |i, j, v| {
+            if i >= j {
+                s[(i, j)] = v + r[(i, j)];
+            }
+        },
+    );
     mirror_lower(&mut s);
     s
 }

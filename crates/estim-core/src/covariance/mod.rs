@@ -163,7 +163,9 @@ impl core::str::FromStr for FormKind {
 /// $H$ and measurement; $Q_d$ and $R$ finite, symmetric, with a non-negative diagonal). On
 /// `Err` they leave `self` and the state unchanged; on `Ok` the stored factor is a valid
 /// covariance.
-pub trait CovarianceFactor<T: Real, const N: usize>: sealed::Sealed + Copy + Debug + PartialEq {
+pub trait CovarianceFactor<T: Real, const N: usize>:
+    sealed::Sealed + Copy + Debug + PartialEq
+{
     /// Factors a covariance (symmetric positive definite; its lower triangle is read).
     ///
     /// # Errors

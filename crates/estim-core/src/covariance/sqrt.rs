@@ -173,7 +173,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
             if !usable_pivot(total) {
                 return Err(innovation_refusal(c, total));
             }
-            if !(r0 > T::zero()) {
+            if r0 <= T::zero() {
                 // A noiseless component: P⁺ is singular in its direction.
                 return Err(not_positive_definite(0, T::zero()));
             }

@@ -134,8 +134,14 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         _tail: usize,
     ) -> Result<(), Error> {
         let g = *self.noise.of(q)?;
-        let (l, d) = mwgs(&widen(phi), &widen(&self.l), &widen(&self.d), &widen(&g.u), &widen(&g.d))
-            .map_err(|(j, dj)| refusal(j, dj))?;
+        let (l, d) = mwgs(
+            &widen(phi),
+            &widen(&self.l),
+            &widen(&self.d),
+            &widen(&g.u),
+            &widen(&g.d),
+        )
+        .map_err(|(j, dj)| refusal(j, dj))?;
         let (l, d) = (narrow::<T, N, N>(&l), narrow::<T, N, 1>(&d));
         finish(self, l, d, state, -T::zero())
     }
@@ -191,7 +197,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             if !usable_pivot(total) {
                 return Err(innovation_refusal(c, total));
             }
-            if !(r0 > T::zero()) {
+            if r0 <= T::zero() {
                 // A noiseless component: P⁺ is singular in its direction.
                 return Err(not_positive_definite(0, T::zero()));
             }

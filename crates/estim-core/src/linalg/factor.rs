@@ -67,7 +67,7 @@ pub(crate) fn udu<T: Real, const N: usize>(
                     v -= u[(i, k)] * u[(j, k)] * d[k];
                 }
                 let tol = eps.sqrt() * (a[(i, i)].abs() * ajj.abs()).sqrt();
-                if !(v.abs() <= tol) {
+                if v.abs() > tol || !is_finite(v) {
                     return Err(refusal(quantity, j, dj));
                 }
             }

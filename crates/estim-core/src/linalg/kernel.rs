@@ -207,5 +207,4 @@ mod tests {
         );
         assert!((got32 - a32 * b32).abs().max() < 1e-5);
     }
-
 }

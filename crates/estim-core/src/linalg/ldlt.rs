@@ -264,5 +264,4 @@ mod tests {
         assert!((x * a - b).abs().max() < 1e-14);
         assert!((x.transpose() - f.solve(&b.transpose())).abs().max() < 1e-14);
     }
-
 }

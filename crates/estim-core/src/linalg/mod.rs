@@ -227,7 +227,7 @@ fn noise_covariance_refusal<T: Real, const N: usize>(
 ) -> Result<(), Error> {
     for j in 0..N {
         let v = a[(j, j)];
-        if !(v >= T::zero()) {
+        if v < T::zero() {
             return Err(Error::NegativeDiagonal {
                 quantity,
                 index: j,
