@@ -377,3 +377,357 @@ fn f32_ins_with_a_huge_prior_and_a_tiny_noise() {
         assert!(worst(&joseph32, &joseph64) <= 1e-3);
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Refusals: every case of the report that opened SPEC.md §6, for every form.
+
+/// A user process model handing out whatever Φ and Q_d it was given.
+struct RawProcess<const N: usize> {
+    phi: SMatrix<f64, N, N>,
+    q: SMatrix<f64, N, N>,
+}
+
+impl<const N: usize> ProcessModel<f64, N> for RawProcess<N> {
+    fn discrete_step(
+        &self,
+        x: &SVector<f64, N>,
+        _step: Step<f64>,
+    ) -> Result<DiscreteStep<f64, N>, estim::Error> {
+        Ok(DiscreteStep {
+            state: self.phi * x,
+            transition_matrix: self.phi,
+            process_noise: self.q,
+        })
+    }
+}
+
+/// A user measurement model of the first state, $h(x) = x_0$, with whatever Jacobian and R it
+/// was given (a model whose linearization went wrong).
+struct RawSensor<const N: usize, const M: usize> {
+    h: SMatrix<f64, M, N>,
+    r: SMatrix<f64, M, M>,
+}
+
+impl<const N: usize, const M: usize> MeasurementModel<f64, N, M> for RawSensor<N, M> {
+    fn measurement(&self, x: &SVector<f64, N>) -> SVector<f64, M> {
+        SVector::from_element(x[0])
+    }
+    fn jacobian(&self, _x: &SVector<f64, N>) -> SMatrix<f64, M, N> {
+        self.h
+    }
+    fn noise_covariance(&self) -> SMatrix<f64, M, M> {
+        self.r
+    }
+}
+
+fn prior2() -> Estimate<f64, 2> {
+    Estimate::new(
+        SVector::<f64, 2>::new(1.0, -2.0),
+        SMatrix::<f64, 2, 2>::new(4.0, 0.5, 0.5, 1.0),
+    )
+    .unwrap()
+}
+
+/// The bits of a filter's state and covariance, to prove a refusal changed nothing.
+fn bits<F: CovarianceForm, const N: usize>(kf: &KalmanFilter<f64, N, F>) -> Vec<u64> {
+    kf.state()
+        .iter()
+        .chain(kf.covariance().iter())
+        .map(|v| v.to_bits())
+        .chain([kf.time().to_bits()])
+        .collect()
+}
+
+/// Asserts that `step` is refused with `expected` in form `F` and changes nothing.
+fn refused<F: CovarianceForm, const N: usize>(
+    kf: &mut KalmanFilter<f64, N, F>,
+    expected: &estim::Error,
+    step: impl FnOnce(&mut KalmanFilter<f64, N, F>) -> Result<(), estim::Error>,
+) {
+    let before = bits(kf);
+    let got = step(kf);
+    assert_eq!(got.as_ref().err(), Some(expected), "{}: {got:?}", F::NAME);
+    assert_eq!(
+        bits(kf),
+        before,
+        "{}: a refused step changed the filter",
+        F::NAME
+    );
+}
+
+macro_rules! each_form {
+    (|$kf:ident| $body:block) => {{
+        {
+            let mut $kf = KalmanFilter::with_form(Joseph, prior2()).unwrap();
+            $body
+        }
+        {
+            let mut $kf = KalmanFilter::with_form(Ud, prior2()).unwrap();
+            $body
+        }
+        {
+            let mut $kf = KalmanFilter::with_form(SquareRoot, prior2()).unwrap();
+            $body
+        }
+    }};
+}
+
+/// A model's Q_d of −10·I is refused (it used to be absorbed: P became −9·I), and so is an
+/// asymmetric Q_d (only its lower triangle used to be read), and an indefinite one with a
+/// non-negative diagonal (the step that would use it names Q_d).
+#[test]
+fn a_process_noise_that_is_not_a_covariance_is_refused() {
+    let phi = SMatrix::<f64, 2, 2>::new(1.0, 0.1, 0.0, 1.0);
+    let negative = RawProcess {
+        phi,
+        q: SMatrix::<f64, 2, 2>::identity() * -10.0,
+    };
+    let asymmetric = RawProcess {
+        phi,
+        q: SMatrix::<f64, 2, 2>::new(1.0, 0.5, 0.0, 1.0),
+    };
+    let indefinite = RawProcess {
+        phi,
+        q: SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0),
+    };
+    each_form!(|kf| {
+        refused(
+            &mut kf,
+            &estim::Error::NegativeDiagonal {
+                quantity: Quantity::ProcessNoise,
+                index: 0,
+                value: -10.0,
+            },
+            |kf| kf.predict(&negative, 0.1),
+        );
+        refused(
+            &mut kf,
+            &estim::Error::NotSymmetric {
+                quantity: Quantity::ProcessNoise,
+                row: 1,
+                col: 0,
+                difference: 0.5,
+            },
+            |kf| kf.predict(&asymmetric, 0.1),
+        );
+        let before = bits(&kf);
+        let err = kf.predict(&indefinite, 0.1).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                estim::Error::NotPositiveDefinite {
+                    quantity: Quantity::ProcessNoise,
+                    ..
+                }
+            ),
+            "{}: {err}",
+            kf.form()
+        );
+        assert_eq!(bits(&kf), before);
+    });
+}
+
+/// `z = 1e308`: the NIS overflows (it used to blame S), in every form; a Jacobian with a NaN
+/// is named as such (it used to say "S not positive definite"); an R with a negative
+/// variance is named.
+#[test]
+fn measurement_refusals_name_the_right_quantity() {
+    let fix = LinearMeasurement::new(
+        SMatrix::<f64, 1, 2>::new(1.0, 0.0),
+        SMatrix::<f64, 1, 1>::new(1e-4),
+    )
+    .unwrap();
+    let nan_jacobian = RawSensor::<2, 1> {
+        h: SMatrix::<f64, 1, 2>::new(f64::NAN, 0.0),
+        r: SMatrix::<f64, 1, 1>::new(1.0),
+    };
+    let negative_r = RawSensor::<2, 1> {
+        h: SMatrix::<f64, 1, 2>::new(1.0, 0.0),
+        r: SMatrix::<f64, 1, 1>::new(-1.0),
+    };
+    each_form!(|kf| {
+        refused(
+            &mut kf,
+            &estim::Error::NonFiniteResult {
+                quantity: Quantity::NormalizedInnovation,
+            },
+            |kf| kf.update(&fix, &SVector::<f64, 1>::new(1e308)).map(|_| ()),
+        );
+        refused(
+            &mut kf,
+            &estim::Error::NonFinite {
+                quantity: Quantity::MeasurementMatrix,
+                row: 0,
+                col: 0,
+            },
+            |kf| {
+                kf.update(&nan_jacobian, &SVector::<f64, 1>::new(1.0))
+                    .map(|_| ())
+            },
+        );
+        refused(
+            &mut kf,
+            &estim::Error::NegativeDiagonal {
+                quantity: Quantity::MeasurementNoise,
+                index: 0,
+                value: -1.0,
+            },
+            |kf| {
+                kf.update(&negative_r, &SVector::<f64, 1>::new(1.0))
+                    .map(|_| ())
+            },
+        );
+        refused(
+            &mut kf,
+            &estim::Error::NonFinite {
+                quantity: Quantity::Measurement,
+                row: 0,
+                col: 0,
+            },
+            |kf| {
+                kf.update(&fix, &SVector::<f64, 1>::new(f64::NAN))
+                    .map(|_| ())
+            },
+        );
+    });
+}
+
+/// Two predicts of `dt = 1e308` would make the filter's time infinite (after which every
+/// predict was refused, with no way to set the time): the second is refused naming the
+/// time, and `set_time` restarts the clock.
+#[test]
+fn the_time_cannot_overflow_and_can_be_set() {
+    let process = RawProcess {
+        phi: SMatrix::<f64, 2, 2>::identity(),
+        q: SMatrix::<f64, 2, 2>::identity() * 1e-3,
+    };
+    each_form!(|kf| {
+        kf.predict(&process, 1e308).unwrap();
+        refused(
+            &mut kf,
+            &estim::Error::NonFiniteResult {
+                quantity: Quantity::Time,
+            },
+            |kf| kf.predict(&process, 1e308),
+        );
+        assert!(kf.set_time(f64::INFINITY).is_err());
+        kf.set_time(10.0).unwrap();
+        kf.predict(&process, 0.5).unwrap();
+        assert_eq!(kf.time(), 10.5);
+    });
+}
+
+/// `P₀ = 1e300·I`, predict (Φ = [[1, 1], [0, 1]]) then a position fix with R = 1: `Ok` with
+/// the right posterior in every form. The rank-2m update returned `P₀₀ = 0` and `P₀₁ = 0`
+/// here; the true values are $P_{00} = P^-\_{00} r / (P^-\_{00} + r) ≈ 1$ and
+/// $P_{01} = P^-\_{01} r / (P^-\_{00} + r) ≈ 0.5$ ($P^- = 10^{300}[[2, 1], [1, 1]]$).
+#[test]
+fn a_prior_of_1e300_predicts_and_updates() {
+    let process = RawProcess {
+        phi: SMatrix::<f64, 2, 2>::new(1.0, 1.0, 0.0, 1.0),
+        q: SMatrix::<f64, 2, 2>::zeros(),
+    };
+    let fix = LinearMeasurement::selecting([0], SMatrix::<f64, 1, 1>::new(1.0)).unwrap();
+    let prior = Estimate::new(
+        SVector::<f64, 2>::zeros(),
+        SMatrix::<f64, 2, 2>::identity() * 1e300,
+    )
+    .unwrap();
+    fn check<F: CovarianceForm>(
+        mut kf: KalmanFilter<f64, 2, F>,
+        process: &RawProcess<2>,
+        fix: &LinearMeasurement<f64, 2, 1>,
+    ) {
+        kf.predict(process, 1.0).unwrap();
+        kf.update(fix, &SVector::<f64, 1>::new(3.0)).unwrap();
+        let p = kf.covariance();
+        assert!(
+            (p[(0, 0)] - 1.0).abs() < 1e-12,
+            "{}: P00 = {:e}",
+            F::NAME,
+            p[(0, 0)]
+        );
+        assert!(
+            (p[(0, 1)] - 0.5).abs() < 1e-12,
+            "{}: P01 = {:e}",
+            F::NAME,
+            p[(0, 1)]
+        );
+        assert!(
+            (p[(1, 1)] / 0.5e300 - 1.0).abs() < 1e-12,
+            "{}: P11 = {:e}",
+            F::NAME,
+            p[(1, 1)]
+        );
+        assert!((kf.state()[0] - 3.0).abs() < 1e-12);
+    }
+    check(
+        KalmanFilter::with_form(Joseph, prior).unwrap(),
+        &process,
+        &fix,
+    );
+    check(KalmanFilter::with_form(Ud, prior).unwrap(), &process, &fix);
+    check(
+        KalmanFilter::with_form(SquareRoot, prior).unwrap(),
+        &process,
+        &fix,
+    );
+}
+
+/// f32 `P = 1e38`: an update is either `Ok` with the right posterior or refused as an
+/// overflow — never "S not positive definite" with a positive pivot (the pivot floor used
+/// to overflow to ∞). A subnormal P is refused when it is made, naming P (it used to reach
+/// the update and be reported as a NaN pivot).
+#[test]
+fn f32_extremes_are_refused_for_what_they_are() {
+    let fix = LinearMeasurement::selecting([0], SMatrix::<f32, 1, 1>::new(1.0)).unwrap();
+    let prior = Estimate::new(
+        SVector::<f32, 2>::zeros(),
+        SMatrix::<f32, 2, 2>::new(1e38, 0.0, 0.0, 1e38),
+    )
+    .unwrap();
+    fn check<F: CovarianceForm>(
+        mut kf: KalmanFilter<f32, 2, F>,
+        fix: &LinearMeasurement<f32, 2, 1>,
+    ) {
+        match kf.update(fix, &SVector::<f32, 1>::new(2.0)) {
+            Ok(_) => {
+                let p = kf.covariance();
+                assert!(
+                    (p[(0, 0)] - 1.0).abs() < 1e-6,
+                    "{}: P00 = {:e}",
+                    F::NAME,
+                    p[(0, 0)]
+                );
+                assert_eq!(p[(1, 1)], 1e38);
+                assert!((kf.state()[0] - 2.0).abs() < 1e-6);
+            }
+            Err(e) => assert!(
+                matches!(e, estim::Error::NonFiniteResult { .. }),
+                "{}: refused as {e}",
+                F::NAME
+            ),
+        }
+    }
+    check(KalmanFilter::with_form(Joseph, prior).unwrap(), &fix);
+    check(KalmanFilter::with_form(Ud, prior).unwrap(), &fix);
+    check(KalmanFilter::with_form(SquareRoot, prior).unwrap(), &fix);
+
+    let err = Estimate::new(
+        SVector::<f64, 2>::zeros(),
+        SMatrix::<f64, 2, 2>::identity() * 1e-310,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            estim::Error::NotPositiveDefinite {
+                quantity: Quantity::Covariance,
+                pivot: 0,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("too small"), "{err}");
+}

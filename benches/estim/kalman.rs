@@ -1,5 +1,5 @@
-//! Predict, update and predict+update of one Joseph-form Kalman step, estim against its
-//! peers and against the hand-written limit (issue 6).
+//! Predict, update and predict+update of one Kalman step in each covariance form, estim
+//! against its textbook baselines and its peers (issue 6).
 //!
 //! Every implementation runs the same seeded model ([`models`]) from the same initial
 //! estimate, and each update takes the next measurement of the model's pre-generated
@@ -7,12 +7,18 @@
 //! specialized on the matrices' zeros. The filter state is `black_box`ed after every
 //! call, so every result is stored as a real filter stores it.
 //!
-//! - `estim`: [`KalmanFilter`] with a `(DiscreteLinearSystem, DiscreteNoise)` process and a
-//!   [`LinearMeasurement`], as a user writes it (dense `H`, like every peer).
-//! - `estim-selector`: the same, with `H` declared a selector
+//! - `estim-{joseph,ud,sqrt}`: [`KalmanFilter`] in the covariance form [`Joseph`] (the
+//!   default, [`KalmanFilter::new`]), [`Ud`] or [`SquareRoot`]
+//!   ([`KalmanFilter::with_form`]) with a `(DiscreteLinearSystem, DiscreteNoise)` process
+//!   and a [`LinearMeasurement`], as a user writes it (dense `H`, like every peer). One
+//!   generic subject, [`EstimSubject`].
+//! - `estim-{joseph,ud,sqrt}-selector`: the same, with `H` declared a selector
 //!   ([`LinearMeasurement::selecting`]; all three models measure states directly): the
-//!   structure a model can declare, against the dense baseline.
-//! - `baseline`: the hand-written fixed-size step of [`baseline`].
+//!   structure a model can declare, against the dense baselines.
+//! - `baseline-{joseph,ud,sqrt}`: the textbook filters of [`baseline`] in the same forms
+//!   ([`Baseline`], [`UdBaseline`], [`SqrtBaseline`]), and `baseline-rank2m`
+//!   ([`Rank2mBaseline`]): the weak rank-2m covariance update, the cost reference of "what
+//!   robustness costs". One generic subject, [`BaselineSubject`].
 //! - `adskalman`: its `TransitionModelLinearNoControl::predict` and
 //!   `ObservationModel::update` with `CovarianceUpdateMethod::JosephForm` (called
 //!   statically, not through `KalmanFilterNoControl`'s trait objects; `default-features =
@@ -21,10 +27,10 @@
 //!   matrix type; the model and stream are converted at setup).
 //!
 //! Benchmark ids: `kalman/{predict,update,predict+update}/{f64,f32}/{impl}/n{N}m{M}` and
-//! `scaling/predict+update/f64/{estim,baseline}/{n}`. `scripts/bench_ratios.py` prints
-//! the medians and ratios.
+//! `scaling/predict+update/f64/{estim-joseph,baseline-joseph}/{n}`.
+//! `scripts/bench_ratios.py` prints the medians and ratios.
 
-use super::baseline::Baseline;
+use super::baseline::{Baseline, Rank2mBaseline, SqrtBaseline, UdBaseline};
 use super::models::{self, Model, STREAM};
 use adskalman::{CovarianceUpdateMethod, ObservationModel, TransitionModelLinearNoControl};
 use criterion::measurement::WallTime;
@@ -32,6 +38,7 @@ use criterion::{BenchmarkGroup, BenchmarkId, Criterion};
 use estim::nalgebra::{Const, DimMin, SMatrix, SVector};
 use estim::prelude::*;
 use std::hint::black_box;
+use std::marker::PhantomData;
 
 /// One filter under test, owning its model, its state and its measurement stream.
 pub(crate) trait Subject<T, const M: usize> {
@@ -52,8 +59,9 @@ fn next(i: &mut usize) -> usize {
 
 // --- estim ----------------------------------------------------------------------------
 
-pub(crate) struct EstimSubject<T: Real, const N: usize, const M: usize> {
-    kf: KalmanFilter<T, N>,
+/// estim in the covariance form `F`, as a user writes it (dense `H`).
+pub(crate) struct EstimSubject<F: CovarianceForm, T: Real, const N: usize, const M: usize> {
+    kf: KalmanFilter<T, N, F>,
     process: (DiscreteLinearSystem<T, N>, DiscreteNoise<T, N>),
     sensor: LinearMeasurement<T, N, M>,
     dt: T,
@@ -61,14 +69,15 @@ pub(crate) struct EstimSubject<T: Real, const N: usize, const M: usize> {
     i: usize,
 }
 
-impl<T: Real, const N: usize, const M: usize> EstimSubject<T, N, M> {
+impl<F: CovarianceForm, T: Real, const N: usize, const M: usize> EstimSubject<F, T, N, M> {
     pub(crate) fn new(m: &Model<T, N, M>) -> Self {
         Self::with_sensor(m, LinearMeasurement::new(m.h, m.r).expect("H, R"))
     }
 
     fn with_sensor(m: &Model<T, N, M>, sensor: LinearMeasurement<T, N, M>) -> Self {
+        let estimate = Estimate::new(m.x0, m.p0).expect("P0");
         Self {
-            kf: KalmanFilter::new(Estimate::new(m.x0, m.p0).expect("P0")),
+            kf: KalmanFilter::with_form(F::default(), estimate).expect("P0 in the form"),
             process: (
                 DiscreteLinearSystem::new(m.phi).expect("Φ"),
                 DiscreteNoise::new(m.q).expect("Q"),
@@ -78,6 +87,31 @@ impl<T: Real, const N: usize, const M: usize> EstimSubject<T, N, M> {
             zs: m.measurements.clone(),
             i: 0,
         }
+    }
+}
+
+impl<F: CovarianceForm, T: Real, const N: usize, const M: usize> Subject<T, M>
+    for EstimSubject<F, T, N, M>
+{
+    const NAME: &'static str = match F::KIND {
+        FormKind::Joseph => "estim-joseph",
+        FormKind::Ud => "estim-ud",
+        FormKind::SquareRoot => "estim-sqrt",
+    };
+    #[inline(always)]
+    fn predict(&mut self) {
+        self.kf
+            .predict(black_box(&self.process), black_box(self.dt))
+            .expect("estim predict");
+    }
+    #[inline(always)]
+    fn update(&mut self) {
+        let z = black_box(&self.zs[next(&mut self.i)]);
+        black_box(
+            self.kf
+                .update(black_box(&self.sensor), z)
+                .expect("estim update"),
+        );
     }
 }
 
@@ -97,14 +131,14 @@ pub(crate) fn selected_states<T: Real, const N: usize, const M: usize>(
     Some(states)
 }
 
-/// estim with the same model, its `H` declared a selector
+/// estim in the form `F` with the same model, its `H` declared a selector
 /// ([`LinearMeasurement::selecting`]): the structure a user declares, against the dense
 /// peers.
-pub(crate) struct EstimSelectorSubject<T: Real, const N: usize, const M: usize>(
-    EstimSubject<T, N, M>,
+pub(crate) struct EstimSelectorSubject<F: CovarianceForm, T: Real, const N: usize, const M: usize>(
+    EstimSubject<F, T, N, M>,
 );
 
-impl<T: Real, const N: usize, const M: usize> EstimSelectorSubject<T, N, M> {
+impl<F: CovarianceForm, T: Real, const N: usize, const M: usize> EstimSelectorSubject<F, T, N, M> {
     /// `None` when the model's `H` is not a selector.
     pub(crate) fn new(m: &Model<T, N, M>) -> Option<Self> {
         let states = selected_states(&m.h)?;
@@ -113,8 +147,14 @@ impl<T: Real, const N: usize, const M: usize> EstimSelectorSubject<T, N, M> {
     }
 }
 
-impl<T: Real, const N: usize, const M: usize> Subject<T, M> for EstimSelectorSubject<T, N, M> {
-    const NAME: &'static str = "estim-selector";
+impl<F: CovarianceForm, T: Real, const N: usize, const M: usize> Subject<T, M>
+    for EstimSelectorSubject<F, T, N, M>
+{
+    const NAME: &'static str = match F::KIND {
+        FormKind::Joseph => "estim-joseph-selector",
+        FormKind::Ud => "estim-ud-selector",
+        FormKind::SquareRoot => "estim-sqrt-selector",
+    };
     #[inline(always)]
     fn predict(&mut self) {
         self.0.predict();
@@ -125,57 +165,105 @@ impl<T: Real, const N: usize, const M: usize> Subject<T, M> for EstimSelectorSub
     }
 }
 
-impl<T: Real, const N: usize, const M: usize> Subject<T, M> for EstimSubject<T, N, M> {
-    const NAME: &'static str = "estim";
-    #[inline(always)]
-    fn predict(&mut self) {
-        self.kf
-            .predict(black_box(&self.process), black_box(self.dt))
-            .expect("estim predict");
-    }
-    #[inline(always)]
-    fn update(&mut self) {
-        let z = black_box(&self.zs[next(&mut self.i)]);
-        black_box(
-            self.kf
-                .update(black_box(&self.sensor), z)
-                .expect("estim update"),
-        );
-    }
+// --- the textbook baselines -------------------------------------------------------------
+
+/// The common shape of the filters of [`baseline`]: `new(x, P)`, `predict(Φ, Q)`,
+/// `update(H, R, z) -> Option<NIS>`.
+pub(crate) trait Textbook<T, const N: usize> {
+    /// The benchmark id's implementation name.
+    const NAME: &'static str;
+    fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self;
+    fn step_predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>);
+    fn step_update<const M: usize>(
+        &mut self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        z: &SVector<T, M>,
+    ) -> Option<T>;
 }
 
-// --- the hand-written baseline ----------------------------------------------------------
+macro_rules! textbook {
+    ($($filter:ident => $name:literal),* $(,)?) => {$(
+        impl<T: Real, const N: usize> Textbook<T, N> for $filter<T, N> {
+            const NAME: &'static str = $name;
+            #[inline(always)]
+            fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+                $filter::new(x, p)
+            }
+            #[inline(always)]
+            fn step_predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
+                self.predict(phi, q);
+            }
+            #[inline(always)]
+            fn step_update<const M: usize>(
+                &mut self,
+                h: &SMatrix<T, M, N>,
+                r: &SMatrix<T, M, M>,
+                z: &SVector<T, M>,
+            ) -> Option<T> {
+                self.update(h, r, z)
+            }
+        }
+    )*};
+}
 
-pub(crate) struct BaselineSubject<T, const N: usize, const M: usize> {
-    filter: Baseline<T, N>,
+textbook! {
+    Baseline => "baseline-joseph",
+    UdBaseline => "baseline-ud",
+    SqrtBaseline => "baseline-sqrt",
+    Rank2mBaseline => "baseline-rank2m",
+}
+
+/// One of the textbook filters `B` on the model.
+pub(crate) struct BaselineSubject<B, T, const N: usize, const M: usize> {
+    filter: B,
     model: Model<T, N, M>,
     i: usize,
 }
 
-impl<T: Real, const N: usize, const M: usize> BaselineSubject<T, N, M> {
+impl<B: Textbook<T, N>, T: Real, const N: usize, const M: usize> BaselineSubject<B, T, N, M> {
     pub(crate) fn new(m: &Model<T, N, M>) -> Self {
         Self {
-            filter: Baseline::new(m.x0, m.p0),
+            filter: B::start(m.x0, m.p0),
             model: m.clone(),
             i: 0,
         }
     }
 }
 
-impl<T: Real, const N: usize, const M: usize> Subject<T, M> for BaselineSubject<T, N, M> {
-    const NAME: &'static str = "baseline";
+impl<B: Textbook<T, N>, T: Real, const N: usize, const M: usize> Subject<T, M>
+    for BaselineSubject<B, T, N, M>
+{
+    const NAME: &'static str = B::NAME;
     #[inline(always)]
     fn predict(&mut self) {
         let m = black_box(&self.model);
-        self.filter.predict(&m.phi, &m.q);
+        self.filter.step_predict(&m.phi, &m.q);
     }
     #[inline(always)]
     fn update(&mut self) {
         let m = black_box(&self.model);
         let z = black_box(&m.measurements[next(&mut self.i)]);
-        black_box(self.filter.update(&m.h, &m.r, z).expect("baseline update"));
+        black_box(
+            self.filter
+                .step_update(&m.h, &m.r, z)
+                .expect("baseline update"),
+        );
     }
 }
+
+/// The subjects by form: estim and its textbook baseline in each covariance form.
+pub(crate) type EstimJoseph<T, const N: usize, const M: usize> = EstimSubject<Joseph, T, N, M>;
+pub(crate) type EstimUd<T, const N: usize, const M: usize> = EstimSubject<Ud, T, N, M>;
+pub(crate) type EstimSqrt<T, const N: usize, const M: usize> = EstimSubject<SquareRoot, T, N, M>;
+pub(crate) type BaselineJoseph<T, const N: usize, const M: usize> =
+    BaselineSubject<Baseline<T, N>, T, N, M>;
+pub(crate) type BaselineUd<T, const N: usize, const M: usize> =
+    BaselineSubject<UdBaseline<T, N>, T, N, M>;
+pub(crate) type BaselineSqrt<T, const N: usize, const M: usize> =
+    BaselineSubject<SqrtBaseline<T, N>, T, N, M>;
+pub(crate) type BaselineRank2m<T, const N: usize, const M: usize> =
+    BaselineSubject<Rank2mBaseline<T, N>, T, N, M>;
 
 // --- adskalman --------------------------------------------------------------------------
 
@@ -367,7 +455,19 @@ fn bench_subject<T, S: Subject<T, M>, const M: usize>(
     };
 }
 
-/// All four implementations, all three operations, for one model in scalar `T`.
+/// Benchmarks the selector subject in the form `F` when the model's `H` is a selector.
+fn bench_selector<F: CovarianceForm, T: Real, const N: usize, const M: usize>(
+    group: &mut BenchmarkGroup<'_, WallTime>,
+    param: &str,
+    op: Op,
+    model: &Model<T, N, M>,
+) {
+    if let Some(subject) = EstimSelectorSubject::<F, T, N, M>::new(model) {
+        bench_subject(group, param, op, subject);
+    }
+}
+
+/// Every implementation, all three operations, for one model in scalar `T`.
 fn bench_case<T, const N: usize, const M: usize>(
     c: &mut Criterion,
     ty: &str,
@@ -379,28 +479,34 @@ fn bench_case<T, const N: usize, const M: usize>(
     let param = format!("n{N}m{M}");
     for op in Op::ALL {
         let mut group = c.benchmark_group(format!("kalman/{}/{ty}", op.name()));
-        bench_subject(&mut group, &param, op, EstimSubject::new(model));
-        if let Some(subject) = EstimSelectorSubject::new(model) {
-            bench_subject(&mut group, &param, op, subject);
-        }
-        bench_subject(&mut group, &param, op, BaselineSubject::new(model));
-        bench_subject(&mut group, &param, op, AdsSubject::new(model));
-        bench_subject(&mut group, &param, op, MulticalcSubject::new(model));
+        let g = &mut group;
+        bench_subject(g, &param, op, EstimJoseph::new(model));
+        bench_selector::<Joseph, _, N, M>(g, &param, op, model);
+        bench_subject(g, &param, op, EstimUd::new(model));
+        bench_selector::<Ud, _, N, M>(g, &param, op, model);
+        bench_subject(g, &param, op, EstimSqrt::new(model));
+        bench_selector::<SquareRoot, _, N, M>(g, &param, op, model);
+        bench_subject(g, &param, op, BaselineJoseph::new(model));
+        bench_subject(g, &param, op, BaselineUd::new(model));
+        bench_subject(g, &param, op, BaselineSqrt::new(model));
+        bench_subject(g, &param, op, BaselineRank2m::new(model));
+        bench_subject(g, &param, op, AdsSubject::new(model));
+        bench_subject(g, &param, op, MulticalcSubject::new(model));
         group.finish();
     }
 }
 
-/// The scaling series: predict+update of estim and the baseline on the random (n, m)
-/// model, f64.
+/// The scaling series: predict+update of estim and the baseline in the Joseph form on the
+/// random (n, m) model, f64.
 fn bench_scaling<const N: usize, const M: usize>(group: &mut BenchmarkGroup<'_, WallTime>) {
     let model = models::random::<N, M>(0x5ca1_0000 + N as u64);
     let param = N.to_string();
-    bench_subject(group, &param, Op::PredictUpdate, EstimSubject::new(&model));
+    bench_subject(group, &param, Op::PredictUpdate, EstimJoseph::new(&model));
     bench_subject(
         group,
         &param,
         Op::PredictUpdate,
-        BaselineSubject::new(&model),
+        BaselineJoseph::new(&model),
     );
 }
 

@@ -7,8 +7,15 @@
 //! cargo run --release --example ins_1d -- --simulate --seed 3 --duration 120 \
 //!     --profile oscillate --fix-every 100 --output run.csv  # writes run.csv and run_truth.csv
 //! cargo run --release --example ins_1d -- --input run.csv --output est.csv \
-//!     --mode closed-loop --discretizer van-loan
+//!     --mode closed-loop --discretizer van-loan --covariance ud
+//! cargo run --release --example ins_1d -- --covariance sqrt  # the design example, square root
 //! ```
+//!
+//! `--covariance joseph|ud|sqrt` chooses the covariance form of the error filter (SPEC.md
+//! §6; default `joseph`, the dense $P$). The factored forms `ud` and `sqrt` stay positive
+//! definite at extreme conditioning — a huge initial σ with a precise fix, e.g.
+//! `--sigma-p0 1e6 --sigma-v0 1e6 --sigma-p 1e-3` — where the Joseph form may refuse a fix
+//! (the error names its line).
 //!
 //! Without arguments it simulates 60 s at 100 Hz with SPEC.md §5.1's defaults and a fixed
 //! seed, runs the three approaches, writes the CSVs and SVG plots under `target/ins_1d/`
@@ -19,11 +26,11 @@ mod plot;
 mod plots;
 
 use clap::{Parser, ValueEnum};
-use estim::Method;
 use estim::nav::AccelerometerSpec;
 use estim::nav::design::{self, Approach, DesignParams};
 use estim::nav::files::{self, InputRow, OutputRow};
 use estim::nav::sim::{self, Profile, Scenario};
+use estim::{FormKind, Method};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -68,6 +75,31 @@ impl From<Discretizer> for Method {
     }
 }
 
+/// The covariance form of the error filter (SPEC.md §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Covariance {
+    /// Joseph form (default): the dense P, updated as (I−KH)P(I−KH)ᵀ + KRKᵀ; fine at ordinary
+    /// conditioning, refuses a step whose P would not be positive definite.
+    Joseph,
+    /// UD factorization, P = U D Uᵀ (Bierman/Thornton): positive definite by construction,
+    /// robust at extreme conditioning (a huge initial σ with a precise fix).
+    Ud,
+    /// Square root, P = S Sᵀ (orthogonal transformations): positive definite by
+    /// construction, twice the significant digits; robust at extreme conditioning.
+    #[value(alias = "square-root")]
+    Sqrt,
+}
+
+impl From<Covariance> for FormKind {
+    fn from(c: Covariance) -> Self {
+        match c {
+            Covariance::Joseph => FormKind::Joseph,
+            Covariance::Ud => FormKind::Ud,
+            Covariance::Sqrt => FormKind::SquareRoot,
+        }
+    }
+}
+
 /// The 1-D aided INS design example of SPEC.md §5: filtered input, open-loop and closed-loop
 /// error-state Kalman filtering of an accelerometer aided by position fixes.
 #[derive(Debug, Parser)]
@@ -75,7 +107,7 @@ impl From<Discretizer> for Method {
 struct Cli {
     /// Simulate a recording: write the input CSV to --output and the truth (t,p,v,a,b) beside
     /// it as <stem>_truth.csv.
-    #[arg(long, conflicts_with_all = ["input", "mode", "discretizer"])]
+    #[arg(long, conflicts_with_all = ["input", "mode", "discretizer", "covariance"])]
     simulate: bool,
     /// Run one approach on a recorded input CSV (t,accel,pos); write --output.
     #[arg(long, value_name = "FILE")]
@@ -89,6 +121,12 @@ struct Cli {
     /// The discretizer of the error model.
     #[arg(long, value_enum, default_value_t = Discretizer::VanLoan)]
     discretizer: Discretizer,
+    /// The covariance form of the error filter (open and closed loop; SPEC.md §6). joseph:
+    /// the default, the dense P. ud / sqrt: factored forms that stay positive definite at
+    /// extreme conditioning — use them with a huge initial σ and a precise fix (e.g.
+    /// --sigma-p0 1e6 --sigma-p 1e-3), where the Joseph form may refuse a fix.
+    #[arg(long, value_enum, default_value_t = Covariance::Joseph)]
+    covariance: Covariance,
     /// Seed of the simulation's one random generator.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -161,6 +199,7 @@ fn params(cli: &Cli) -> Result<DesignParams, BoxError> {
         sigma_b0,
         method: cli.discretizer.into(),
         lowpass_hz: cli.lowpass_hz,
+        covariance: cli.covariance.into(),
     };
     p.validate()?;
     Ok(p)
@@ -226,8 +265,9 @@ fn run(cli: &Cli) -> Result<(), BoxError> {
         let elapsed = start.elapsed();
         files::write_output(output, &estimates)?;
         println!(
-            "{}: {} rows in {:.3} ms ({:.2e} samples/s); wrote {}",
+            "{} ({} covariance): {} rows in {:.3} ms ({:.2e} samples/s); wrote {}",
             approach.name(),
+            p.covariance,
             rows.len(),
             elapsed.as_secs_f64() * 1e3,
             rows.len() as f64 / elapsed.as_secs_f64(),
@@ -252,13 +292,21 @@ fn design_example(cli: &Cli, p: &DesignParams) -> Result<(), BoxError> {
     std::fs::create_dir_all(dir)?;
     let sc = scenario(cli, p)?;
     let (inputs, truth) = sim::simulate(&sc)?;
-    files::write_input(&dir.join("input.csv"), &inputs)?;
+    let input_csv = dir.join("input.csv");
+    files::write_input(&input_csv, &inputs)?;
     files::write_truth(&dir.join("input_truth.csv"), &truth)?;
 
     let mut results: Vec<(Approach, Vec<OutputRow>, f64)> = Vec::new();
     for approach in Approach::ALL {
         let start = Instant::now();
-        let out = design::run(&inputs, p, approach)?;
+        let out = design::run(&inputs, p, approach).map_err(|e| {
+            format!(
+                "{}: {}: line {}: {e}",
+                approach.name(),
+                input_csv.display(),
+                e.row + 2
+            )
+        })?;
         let seconds = start.elapsed().as_secs_f64();
         files::write_output(&dir.join(format!("{}.csv", approach.name())), &out)?;
         results.push((approach, out, seconds));
@@ -270,7 +318,7 @@ fn design_example(cli: &Cli, p: &DesignParams) -> Result<(), BoxError> {
     let written = plots::design_example(&plot_dir, &inputs, &truth, &filtered, &results)?;
 
     println!(
-        "1-D aided INS design example (SPEC.md §5): {} s at {} Hz, profile {}, seed {}, fix every {} sample(s), {} discretizer",
+        "1-D aided INS design example (SPEC.md §5): {} s at {} Hz, profile {}, seed {}, fix every {} sample(s), {} discretizer, {} covariance",
         sc.duration,
         p.fs,
         sc.profile,
@@ -279,6 +327,7 @@ fn design_example(cli: &Cli, p: &DesignParams) -> Result<(), BoxError> {
         cli.discretizer
             .to_possible_value()
             .map_or("?".into(), |v| v.get_name().to_string()),
+        p.covariance,
     );
     println!();
     println!(

@@ -143,9 +143,19 @@ impl fmt::Display for Error {
                 quantity,
                 pivot,
                 value,
+            } if value > 0.0 && value.is_finite() => write!(
+                f,
+                "{quantity} is not positive definite to working precision: pivot {pivot} of its \
+                 factorization is {value:e}, too small against the entries it is computed from \
+                 (or to invert)"
+            ),
+            Error::NotPositiveDefinite {
+                quantity,
+                pivot,
+                value,
             } => write!(
                 f,
-                "{quantity} is not positive definite: pivot {pivot} of its LDLᵀ factorization is {value:e}"
+                "{quantity} is not positive definite: pivot {pivot} of its factorization is {value:e}"
             ),
             Error::NegativeDiagonal {
                 quantity,

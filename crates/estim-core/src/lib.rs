@@ -88,7 +88,7 @@ pub use smoother::{ForwardPass, rts_smooth};
 pub mod prelude {
     pub use crate::{
         Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
-        DiscreteNoise, Error, Estimate, Innovation, KalmanFilter, LinearMeasurement,
+        DiscreteNoise, DiscreteStep, Error, Estimate, Innovation, KalmanFilter, LinearMeasurement,
         MeasurementModel, NoiseModel, Posterior, ProcessModel, Real, Step, SystemModel,
     };
     pub use crate::{CovarianceForm, FormKind, Joseph, SquareRoot, Ud};

@@ -1,5 +1,6 @@
 //! The three approaches of the design example (SPEC.md §5.5), run on a recording with the
-//! exact per-sample loop of SPEC.md §5.6.
+//! exact per-sample loop of SPEC.md §5.6, with the error filter in any of the covariance
+//! forms of SPEC.md §6 ([`DesignParams::covariance`]).
 
 use crate::files::{InputRow, OutputRow, TruthRow};
 use crate::{
@@ -7,7 +8,10 @@ use crate::{
     position_fix,
 };
 use estim_core::params::{finite, positive};
-use estim_core::{Discretized, Error, Method};
+use estim_core::{
+    ContinuousLinearSystem, ContinuousNoise, CovarianceForm, Discretized, Error, FormKind, Joseph,
+    Method, SquareRoot, Ud,
+};
 use nalgebra::{Matrix3, Vector1, Vector3};
 
 /// The approaches of SPEC.md §5.5.
@@ -62,6 +66,15 @@ pub struct DesignParams {
     pub method: Method,
     /// Cutoff of approach 1's second-order Butterworth low-pass, Hz (1).
     pub lowpass_hz: f64,
+    /// The covariance form of the error filter of approaches 2 and 3 (SPEC.md §6):
+    /// [`FormKind::Joseph`] (the default) stores $P$ itself; [`FormKind::Ud`]
+    /// ($P = U D U^\mathsf{T}$) and [`FormKind::SquareRoot`] ($P = S S^\mathsf{T}$) store a
+    /// factor and stay positive definite at conditioning where the Joseph form refuses a
+    /// step (a huge initial σ with a precise fix, $P^-/R \approx 10^{18}$). All three give
+    /// the same result to rounding on well-conditioned problems. Approach 1 has no filter
+    /// and ignores it. [`run`] dispatches on it; [`aided_filter_with`] takes the form as a
+    /// type instead.
+    pub covariance: FormKind,
 }
 
 impl Default for DesignParams {
@@ -78,13 +91,15 @@ impl Default for DesignParams {
             sigma_b0: spec.bias_instability(),
             method: Method::VanLoan,
             lowpass_hz: 1.0,
+            covariance: FormKind::Joseph,
         }
     }
 }
 
 impl DesignParams {
     /// Checks every parameter: $F_s$, $\sigma_p$ and the initial σ finite and $> 0$,
-    /// $p_0$, $v_0$ finite, $0 < f_c < F_s/2$ (the accelerometer was checked when built).
+    /// $p_0$, $v_0$ finite, $0 < f_c < F_s/2$ (the accelerometer was checked when built;
+    /// every [`FormKind`] is valid).
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming the first bad parameter.
@@ -118,36 +133,58 @@ pub struct RunError {
     pub error: Error,
 }
 
-/// The error-state filter of approaches 2 and 3 for `params` (SPEC.md §5.6): the error
-/// model of §5.3 discretized once at $dt = 1/F_s$ with `params.method`, the 1-D
-/// mechanization with $\Phi_{22}$ as bias decay, and $P_0$.
+/// The error-state filter of approaches 2 and 3 in the covariance form `F` ([`Joseph`] by
+/// default): the 1-D mechanization [`Ins1d`] and the error model of SPEC.md §5.3 discretized
+/// once, the type [`aided_filter`] and [`aided_filter_with`] return.
+pub type AidedFilter<F = Joseph> = ErrorStateFilter<
+    f64,
+    3,
+    Ins1d<f64>,
+    Discretized<f64, 3, ContinuousLinearSystem<f64, 3>, ContinuousNoise<f64, 3, 2>>,
+    F,
+>;
+
+/// The error-state filter of approaches 2 and 3 for `params` (SPEC.md §5.6), in the
+/// [`Joseph`] form: the error model of §5.3 discretized once at $dt = 1/F_s$ with
+/// `params.method`, the 1-D mechanization with $\Phi_{22}$ as bias decay, and $P_0$.
+///
+/// The form is fixed by the return type, so `params.covariance` is not read here; for
+/// another form use [`aided_filter_with`] (or [`run`], which dispatches on
+/// `params.covariance`).
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] for invalid parameters; any discretization error.
-#[allow(clippy::type_complexity)]
 pub fn aided_filter(
     params: &DesignParams,
     compensation: Compensation,
-) -> Result<
-    ErrorStateFilter<
-        f64,
-        3,
-        Ins1d<f64>,
-        Discretized<
-            f64,
-            3,
-            estim_core::ContinuousLinearSystem<f64, 3>,
-            estim_core::ContinuousNoise<f64, 3, 2>,
-        >,
-    >,
-    Error,
-> {
+) -> Result<AidedFilter<Joseph>, Error> {
+    aided_filter_with(params, compensation, Joseph)
+}
+
+/// As [`aided_filter`], with the error filter in the covariance form `form` (SPEC.md §6):
+/// `aided_filter_with(&params, compensation, Ud)` for the UD form,
+/// `SquareRoot` for the square-root form. `params.covariance` is not read: the form is
+/// `F`.
+///
+/// # Errors
+/// As [`aided_filter`]; and as [`ErrorStateFilter::with_form`] if $P_0$ cannot be factored.
+pub fn aided_filter_with<F: CovarianceForm>(
+    params: &DesignParams,
+    compensation: Compensation,
+    form: F,
+) -> Result<AidedFilter<F>, Error> {
     params.validate()?;
     let (system, noise) = error_model(&params.spec)?.into_parts();
     let process = Discretized::new(system, noise, params.method, 1.0 / params.fs)?;
     let decay = process.transition_matrix()[(2, 2)];
     let ins = Ins1d::new(params.p0, params.v0, decay)?;
-    ErrorStateFilter::new(ins, process, params.initial_covariance(), compensation)
+    ErrorStateFilter::with_form(
+        form,
+        ins,
+        process,
+        params.initial_covariance(),
+        compensation,
+    )
 }
 
 /// Runs `approach` over `rows` (SPEC.md §5.6): for each row, aid with its fix (if any),
@@ -155,8 +192,14 @@ pub fn aided_filter(
 /// then propagate with its accelerometer sample. Approach 1 low-pass filters the samples
 /// and integrates them with the same mechanization; its σ are `None`.
 ///
+/// Approaches 2 and 3 run the error filter in the covariance form `params.covariance`
+/// (SPEC.md §6), one generic loop for every form.
+///
 /// # Errors
-/// [`RunError`] naming the row whose step failed.
+/// [`RunError`] naming the row whose step failed: an invalid parameter (row 0), or the
+/// first fix or propagation the filter refused — with the [`Joseph`] form, for instance, a
+/// fix whose update would not leave $P$ positive definite to working precision (a huge
+/// initial σ with a precise fix); the UD and square-root forms process it.
 pub fn run(
     rows: &[InputRow],
     params: &DesignParams,
@@ -193,29 +236,50 @@ pub fn run(
             } else {
                 Compensation::ClosedLoop
             };
-            let mut filter = aided_filter(params, compensation).map_err(|e| at(0, e))?;
-            let fix = position_fix(params.sigma_p).map_err(|e| at(0, e))?;
-            for (k, r) in rows.iter().enumerate() {
-                if let Some(z) = r.pos {
-                    let expected = Vector1::new(filter.mechanization().nominal().p);
-                    filter
-                        .aid(&fix, &Vector1::new(z), &expected)
-                        .map_err(|e| at(k, e))?;
+            let result = match params.covariance {
+                FormKind::Joseph => aided_loop(rows, params, compensation, Joseph, &mut out),
+                FormKind::Ud => aided_loop(rows, params, compensation, Ud, &mut out),
+                FormKind::SquareRoot => {
+                    aided_loop(rows, params, compensation, SquareRoot, &mut out)
                 }
-                let nav = filter.solution();
-                let s = filter.std_devs();
-                out.push(OutputRow {
-                    t: r.t,
-                    p: nav.p,
-                    v: nav.v,
-                    b: nav.b,
-                    sigma: Some([s[0], s[1], s[2]]),
-                });
-                filter.propagate(&r.accel, dt).map_err(|e| at(k, e))?;
-            }
+            };
+            result.map_err(|(k, e)| at(k, e))?;
         }
     }
     Ok(out)
+}
+
+/// The loop of SPEC.md §5.6 for approaches 2 and 3 with the error filter in the form `F`,
+/// appending one row to `out` per input row; on failure, the row index and the error.
+fn aided_loop<F: CovarianceForm>(
+    rows: &[InputRow],
+    params: &DesignParams,
+    compensation: Compensation,
+    form: F,
+    out: &mut Vec<OutputRow>,
+) -> Result<(), (usize, Error)> {
+    let dt = 1.0 / params.fs;
+    let mut filter = aided_filter_with(params, compensation, form).map_err(|e| (0, e))?;
+    let fix = position_fix(params.sigma_p).map_err(|e| (0, e))?;
+    for (k, r) in rows.iter().enumerate() {
+        if let Some(z) = r.pos {
+            let expected = Vector1::new(filter.mechanization().nominal().p);
+            filter
+                .aid(&fix, &Vector1::new(z), &expected)
+                .map_err(|e| (k, e))?;
+        }
+        let nav = filter.solution();
+        let s = filter.std_devs();
+        out.push(OutputRow {
+            t: r.t,
+            p: nav.p,
+            v: nav.v,
+            b: nav.b,
+            sigma: Some([s[0], s[1], s[2]]),
+        });
+        filter.propagate(&r.accel, dt).map_err(|e| (k, e))?;
+    }
+    Ok(())
 }
 
 /// Root-mean-square errors of an output against the truth: $(p, v, b)$.

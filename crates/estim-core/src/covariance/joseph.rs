@@ -1,9 +1,9 @@
 //! The Joseph form: $P$ stored as it is (SPEC.md §3, §6).
 
-use super::{CovarianceFactor, sealed};
+use super::{CovarianceFactor, NoiseFactor, sealed};
 use crate::linalg::{
     Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
-    product_columns_checked, product_columns_within, skips_row_blocks, validate_psd,
+    product_columns_checked, product_columns_within, skips_row_blocks,
 };
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
@@ -14,16 +14,29 @@ use nalgebra::{SMatrix, SVector};
 /// # Generic parameters
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub struct Dense<T: Real, const N: usize> {
     p: SMatrix<T, N, N>,
+    /// The last $Q_d$ proved positive semi-definite (factored), so that a time-invariant
+    /// model's is factored once.
+    noise: NoiseFactor<T, N>,
+}
+
+/// Two covariances are equal when their $P$ are; the cached factor of $Q_d$ is not compared.
+impl<T: Real, const N: usize> PartialEq for Dense<T, N> {
+    fn eq(&self, other: &Self) -> bool {
+        self.p == other.p
+    }
 }
 
 impl<T: Real, const N: usize> Dense<T, N> {
     /// A covariance already validated (an [`Estimate`](crate::Estimate)'s).
     #[inline]
     pub(crate) fn from_validated(p: SMatrix<T, N, N>) -> Self {
-        Self { p }
+        Self {
+            p,
+            noise: NoiseFactor::empty(),
+        }
     }
 
     /// $P$.
@@ -40,7 +53,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
         let mut p = *p;
         mirror_lower(&mut p);
         Ldlt::new(&p, Quantity::Covariance)?;
-        Ok(Self { p })
+        Ok(Self::from_validated(p))
     }
 
     #[inline]
@@ -79,6 +92,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
         q: &SMatrix<T, N, N>,
         tail: usize,
     ) -> Result<(), Error> {
+        self.noise.of(q)?;
         let tail = tail.min(N);
         let mut next = SMatrix::<T, N, N>::zeros();
         let check = if N >= TAIL_MIN && tail > 0 && skips_row_blocks::<T>(N, N - tail) {
@@ -93,7 +107,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
                 |i, j, v| write_lower(&mut next, q, i, j, v),
             )
         };
-        accept(&mut self.p, next, state, -T::zero(), check, Some(q))
+        accept(&mut self.p, next, state, -T::zero(), check)
     }
 
     /// The Joseph form evaluated as written (SPEC.md §3):
@@ -200,7 +214,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
                 }
             },
         );
-        accept(&mut self.p, next, &x_new, nis, check, None)?;
+        accept(&mut self.p, next, &x_new, nis, check)?;
         *x = x_new;
         Ok(Innovation {
             residual: *residual,
@@ -236,8 +250,7 @@ fn lower_hu_plus_r<T: Real, const N: usize, const M: usize>(
 /// `check` the sum of its entries. The guard (one sum with the new state and the NIS: −0
 /// for a predict, which adds nothing), then the mirror and the factorization that proves it
 /// positive definite; on success `next` becomes `p`, otherwise `p` is untouched and the
-/// error names what failed. `q` is the predict's $Q_d$, examined only to name the cause of a
-/// refusal.
+/// error names what failed.
 #[inline(always)]
 fn accept<T: Real, const N: usize>(
     p: &mut SMatrix<T, N, N>,
@@ -245,7 +258,6 @@ fn accept<T: Real, const N: usize>(
     state: &SVector<T, N>,
     nis: T,
     check: T,
-    q: Option<&SMatrix<T, N, N>>,
 ) -> Result<(), Error> {
     if !is_finite(check + entry_sum(state) + nis)
         && let Some(quantity) = non_finite(state, nis, &next)
@@ -253,25 +265,9 @@ fn accept<T: Real, const N: usize>(
         return Err(Error::NonFiniteResult { quantity });
     }
     mirror_lower(&mut next);
-    if let Err(error) = Ldlt::new(&next, Quantity::Covariance) {
-        return Err(blame(error, q));
-    }
+    Ldlt::new(&next, Quantity::Covariance)?;
     *p = next;
     Ok(())
-}
-
-/// The error of a covariance that is not positive definite after a predict: an indefinite
-/// $Q_d$ is named as the cause when it is one.
-#[cold]
-#[inline(never)]
-fn blame<T: Real, const N: usize>(error: Error, q: Option<&SMatrix<T, N, N>>) -> Error {
-    match q {
-        Some(q) => match validate_psd(q, T::default_epsilon().sqrt(), Quantity::ProcessNoise) {
-            Err(e) => e,
-            Ok(_) => error,
-        },
-        None => error,
-    }
 }
 
 /// What is not finite after a step, if anything: the state, the NIS (−0 for a predict), or
