@@ -731,3 +731,246 @@ fn f32_extremes_are_refused_for_what_they_are() {
     );
     assert!(err.to_string().contains("too small"), "{err}");
 }
+
+// ---------------------------------------------------------------------------------------
+// Properties.
+
+mod properties {
+    use super::*;
+    use crate::common::{matrix, spd};
+    use proptest::prelude::*;
+
+    /// $10^u$ with $u$ uniform in `[lo, hi]`.
+    fn log_uniform(lo: f64, hi: f64) -> impl Strategy<Value = f64> {
+        (lo..hi).prop_map(|u| 10f64.powf(u))
+    }
+
+    /// A 4-state, 2-measurement model at extreme conditioning: `P₀` of scale 1e-6…1e12, `R`
+    /// 1e-8…1e4, a Φ with one column shrunk by up to 1e-8 (near-singular), a rank-2 (singular)
+    /// `Q_d` of scale 1e-8…1e2, a dense `H`, and measurements of any scale.
+    #[derive(Debug, Clone)]
+    struct Extreme {
+        p0: SMatrix<f64, 4, 4>,
+        phi: SMatrix<f64, 4, 4>,
+        q: SMatrix<f64, 4, 4>,
+        h: SMatrix<f64, 2, 4>,
+        r: SMatrix<f64, 2, 2>,
+        z: Vec<SVector<f64, 2>>,
+    }
+
+    fn extreme() -> impl Strategy<Value = Extreme> {
+        (
+            spd::<4>(1.0, 0.01),
+            log_uniform(-6.0, 12.0),
+            matrix::<4, 4>(0.3),
+            (0usize..4, log_uniform(-8.0, 0.0)),
+            matrix::<4, 2>(1.0),
+            log_uniform(-8.0, 2.0),
+            matrix::<2, 4>(1.0),
+            spd::<2>(1.0, 0.01),
+            log_uniform(-8.0, 4.0),
+            proptest::collection::vec(matrix::<2, 1>(1.0), 12),
+            log_uniform(-3.0, 6.0),
+        )
+            .prop_map(|(p0, ps, a, (col, shrink), g, qs, h, r, rs, z, zs)| {
+                let mut phi = SMatrix::<f64, 4, 4>::identity() + a;
+                for i in 0..4 {
+                    phi[(i, col)] *= shrink;
+                }
+                Extreme {
+                    p0: p0 * ps,
+                    phi,
+                    q: g * g.transpose() * qs,
+                    h,
+                    r: r * rs,
+                    z: z.into_iter().map(|v| v * zs).collect(),
+                }
+            })
+    }
+
+    /// After every `Ok` step the covariance is a covariance — the factor's pivots positive and
+    /// finite, the reconstructed P exactly symmetric with a positive diagonal, and for the
+    /// Joseph form P itself positive definite (LDLᵀ) — and after every refused step the
+    /// filter is bit for bit as it was. Returns the number of refused steps.
+    fn run<T: Real, F: CovarianceForm>(
+        form: F,
+        s: &Extreme,
+    ) -> Result<(usize, Option<estim::Error>), TestCaseError> {
+        let process = (
+            DiscreteLinearSystem::new(cast::<T, 4, 4>(&s.phi)).unwrap(),
+            DiscreteNoise::new(cast::<T, 4, 4>(&s.q)).unwrap(),
+        );
+        let sensor = LinearMeasurement::new(cast::<T, 2, 4>(&s.h), cast::<T, 2, 2>(&s.r)).unwrap();
+        let Ok(prior) = Estimate::new(SVector::zeros(), cast::<T, 4, 4>(&s.p0)) else {
+            return Ok((0, None));
+        };
+        let Ok(mut kf) = KalmanFilter::with_form(form, prior) else {
+            return Ok((0, None));
+        };
+        let mut refused = 0;
+        let mut first = None;
+        let valid = |kf: &KalmanFilter<T, 4, F>| {
+            let p = kf.covariance();
+            let v = kf.factor().variances();
+            exactly_symmetric(&p)
+                && v.iter().all(|v| *v > T::zero() && v.is_finite())
+                && (F::KIND != FormKind::Joseph || positive_definite(&p))
+        };
+        for (k, z) in s.z.iter().enumerate() {
+            let before = kf;
+            match kf.predict(&process, T::lit(0.1)) {
+                Ok(()) => prop_assert!(valid(&kf), "{} step {k}: invalid P⁻", F::NAME),
+                Err(e) => {
+                    refused += 1;
+                    first = first.or(Some(e));
+                    prop_assert_eq!(
+                        kf,
+                        before,
+                        "{} step {}: refused predict changed P",
+                        F::NAME,
+                        k
+                    );
+                }
+            }
+            let before = kf;
+            let nan = SVector::<T, 2>::new(T::lit(f64::NAN), T::zero());
+            prop_assert!(kf.update(&sensor, &nan).is_err());
+            prop_assert_eq!(kf, before);
+            match kf.update(&sensor, &cast::<T, 2, 1>(z)) {
+                Ok(innovation) => {
+                    prop_assert!(valid(&kf), "{} step {k}: invalid P⁺", F::NAME);
+                    prop_assert!(innovation.nis >= T::zero());
+                }
+                Err(e) => {
+                    refused += 1;
+                    first = first.or(Some(e));
+                    prop_assert_eq!(
+                        kf,
+                        before,
+                        "{} step {}: refused update changed P",
+                        F::NAME,
+                        k
+                    );
+                }
+            }
+        }
+        Ok((refused, first))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+
+        /// SPEC.md §6 at extreme conditioning, every form, f64 and f32. The factored forms
+        /// never refuse in f64 (their pivots are sums of non-negative terms); the Joseph
+        /// form may, and f32 may overflow.
+        #[test]
+        fn every_ok_step_leaves_a_covariance(s in extreme()) {
+            let (n, e) = run::<f64, _>(Ud, &s)?;
+            prop_assert_eq!(n, 0, "UD refused in f64: {:?}", e);
+            let (n, e) = run::<f64, _>(SquareRoot, &s)?;
+            prop_assert_eq!(n, 0, "sqrt refused in f64: {:?}", e);
+            run::<f64, _>(Joseph, &s)?;
+            run::<f32, _>(Joseph, &s)?;
+            run::<f32, _>(Ud, &s)?;
+            run::<f32, _>(SquareRoot, &s)?;
+        }
+    }
+
+    /// A well-conditioned, stable 4-state model with a full R: `P₀`, `Q_d`, `R` with
+    /// eigenvalues at least 0.1, Φ = 0.9 I + a small perturbation.
+    #[derive(Debug, Clone)]
+    struct Tame {
+        p0: SMatrix<f64, 4, 4>,
+        phi: SMatrix<f64, 4, 4>,
+        q: SMatrix<f64, 4, 4>,
+        h: SMatrix<f64, 2, 4>,
+        r: SMatrix<f64, 2, 2>,
+        seed: u64,
+    }
+
+    fn tame() -> impl Strategy<Value = Tame> {
+        (
+            spd::<4>(1.0, 0.1),
+            matrix::<4, 4>(0.05),
+            spd::<4>(0.3, 0.1),
+            matrix::<2, 4>(1.0),
+            spd::<2>(0.5, 0.1),
+            any::<u64>(),
+        )
+            .prop_map(|(p0, a, q, h, r, seed)| Tame {
+                p0,
+                phi: SMatrix::<f64, 4, 4>::identity() * 0.9 + a,
+                q,
+                h,
+                r,
+                seed,
+            })
+    }
+
+    /// The largest difference of a form's estimate from the literal filter's, scaled as in
+    /// the module docs ($x_i$ by $|x_i| + \sqrt{P_{ii}}$, $P_{ij}$ by
+    /// $\sqrt{P_{ii}P_{jj}}$).
+    fn difference(
+        x: &SVector<f64, 4>,
+        p: &SMatrix<f64, 4, 4>,
+        rx: &SVector<f64, 4>,
+        rp: &SMatrix<f64, 4, 4>,
+    ) -> f64 {
+        let mut worst = 0.0_f64;
+        for i in 0..4 {
+            worst = worst.max((x[i] - rx[i]).abs() / (rx[i].abs() + rp[(i, i)].sqrt()));
+            for j in 0..4 {
+                worst =
+                    worst.max((p[(i, j)] - rp[(i, j)]).abs() / (rp[(i, i)] * rp[(j, j)]).sqrt());
+            }
+        }
+        worst
+    }
+
+    fn agree<F: CovarianceForm>(form: F, s: &Tame) -> f64 {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s.seed);
+        let process = (
+            DiscreteLinearSystem::new(s.phi).unwrap(),
+            DiscreteNoise::new(s.q).unwrap(),
+        );
+        let sensor = LinearMeasurement::new(s.h, s.r).unwrap();
+        let mut kf =
+            KalmanFilter::with_form(form, Estimate::new(SVector::zeros(), s.p0).unwrap()).unwrap();
+        let (mut rx, mut rp) = (SVector::<f64, 4>::zeros(), s.p0);
+        let mut worst = 0.0_f64;
+        for _ in 0..10_000 {
+            kf.predict(&process, 1.0).unwrap();
+            (rx, rp) = estim::reference::predict(&rx, &rp, &s.phi, &s.q);
+            worst = worst.max(difference(kf.state(), &kf.covariance(), &rx, &rp));
+            let z = SVector::<f64, 2>::from_fn(|_, _| {
+                let n: f64 = StandardNormal.sample(&mut rng);
+                3.0 * n
+            });
+            kf.update(&sensor, &z).unwrap();
+            let (x, p, _) = estim::reference::update(&rx, &rp, &z, &s.h, &s.r).unwrap();
+            (rx, rp) = (x, p);
+            worst = worst.max(difference(kf.state(), &kf.covariance(), &rx, &rp));
+        }
+        worst
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(8))]
+
+        /// Every form agrees with the literal filter of `estim::reference` to 1e-10 over
+        /// 10⁴ predict + update steps of a well-conditioned model (SPEC.md §6), each run on
+        /// its own from the same start.
+        #[test]
+        fn every_form_agrees_with_the_literal_filter(s in tame()) {
+            for (name, worst) in [
+                ("joseph", agree(Joseph, &s)),
+                ("ud", agree(Ud, &s)),
+                ("sqrt", agree(SquareRoot, &s)),
+            ] {
+                prop_assert!(worst <= 1e-10, "{}: differs from the literal filter by {:e}", name, worst);
+            }
+        }
+    }
+}

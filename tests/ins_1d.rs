@@ -1,11 +1,14 @@
 //! The 1-D aided INS design example (SPEC.md §5): golden files, an independent reference,
-//! open vs closed loop, the three discretizers, seeded Monte Carlo consistency, and the
+//! open vs closed loop, the three discretizers, seeded Monte Carlo consistency, the
+//! covariance forms of SPEC.md §6 (agreement, and an ill-conditioned recording), and the
 //! command line's handling of bad input.
 
-use estim::Method;
+use estim::nav::Compensation;
+use estim::nav::design::aided_filter;
 use estim::nav::design::{self, Approach, DesignParams};
 use estim::nav::files::{self, FileError, OutputRow, Problem};
 use estim::nav::sim::{self, Profile, Scenario};
+use estim::{Error, FormKind, Method, Quantity};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -240,9 +243,16 @@ fn example_binary() -> PathBuf {
 
 /// Runs the example; returns (success, stderr).
 fn cli(args: &[&str]) -> (bool, String) {
+    let (ok, _, stderr) = cli_with_stdout(args);
+    (ok, stderr)
+}
+
+/// Runs the example; returns (success, stdout, stderr).
+fn cli_with_stdout(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(example_binary()).args(args).output().unwrap();
     (
         out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
@@ -454,4 +464,395 @@ fn reader_reports_problems_as_values() {
     let (pos, vel, acc) = p.truth(2.5);
     assert!((acc - (2.0 * std::f64::consts::PI * 0.1 * 2.5).sin()).abs() < 1e-15);
     assert!(pos > 0.0 && vel > 0.0);
+}
+
+// ---------------------------------------------------------------------------------------
+// Covariance forms (SPEC.md §6): UD and square root against Joseph, and at conditioning
+// where the Joseph form gives up.
+// ---------------------------------------------------------------------------------------
+
+/// The largest relative difference of `a` from `b` in each of the six columns
+/// `p, v, b, sigma_p, sigma_v, sigma_b`, each relative to that column's largest magnitude
+/// in `b` (p, v and b cross zero, so a pointwise relative difference would divide by
+/// nearly nothing; the σ never do, and pointwise and columnwise agree for them).
+fn column_relative_differences(a: &[OutputRow], b: &[OutputRow]) -> [f64; 6] {
+    assert_eq!(a.len(), b.len());
+    let columns = |r: &OutputRow| {
+        let s = r.sigma.expect("a filter output has σ");
+        [r.p, r.v, r.b, s[0], s[1], s[2]]
+    };
+    let mut scale = [0.0_f64; 6];
+    for r in b {
+        for (m, x) in scale.iter_mut().zip(columns(r)) {
+            *m = m.max(x.abs());
+        }
+    }
+    let mut worst = [0.0_f64; 6];
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x.t, y.t);
+        let (cx, cy) = (columns(x), columns(y));
+        for i in 0..6 {
+            worst[i] = worst[i].max((cx[i] - cy[i]).abs() / scale[i]);
+        }
+    }
+    worst
+}
+
+/// Largest pointwise relative difference of the σ columns.
+fn sigma_pointwise_relative_difference(a: &[OutputRow], b: &[OutputRow]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        let (s, r) = (x.sigma.unwrap(), y.sigma.unwrap());
+        for i in 0..3 {
+            worst = worst.max((s[i] - r[i]).abs() / r[i].abs());
+        }
+    }
+    worst
+}
+
+/// `[1.2e-14, …]`.
+fn sci(xs: &[f64]) -> String {
+    let parts: Vec<String> = xs.iter().map(|x| format!("{x:.1e}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+const COLUMNS: [&str; 6] = ["p", "v", "b", "sigma_p", "sigma_v", "sigma_b"];
+
+/// The tolerance between covariance forms on well-conditioned runs: SPEC.md §6 asks for
+/// 1e-9 relative; observed on the design example, at most 5e-14 (columnwise) and 2e-14
+/// (pointwise σ), so 1e-12 leaves a margin of 20× for a platform's rounding.
+const FORM_TOLERANCE: f64 = 1e-12;
+
+/// Every form on the default design example's recording (60 s at 100 Hz, fix every sample,
+/// seed 1: what `ins_1d` without arguments simulates) gives the Joseph form's output, open
+/// and closed loop, to [`FORM_TOLERANCE`] relative in p, v, b and the three σ. Approach 1
+/// has no filter: identical whatever the form.
+#[test]
+fn covariance_forms_agree_with_joseph_on_the_design_example() {
+    let (rows, _) = sim::simulate(&Scenario::design_example(60.0, 1)).unwrap();
+    let with = |form| DesignParams {
+        covariance: form,
+        ..DesignParams::default()
+    };
+    assert_eq!(DesignParams::default().covariance, FormKind::Joseph);
+    for approach in [Approach::OpenLoop, Approach::ClosedLoop] {
+        let joseph = design::run(&rows, &DesignParams::default(), approach).unwrap();
+        for form in FormKind::ALL {
+            let out = design::run(&rows, &with(form), approach).unwrap();
+            let columns = column_relative_differences(&out, &joseph);
+            let sigma = sigma_pointwise_relative_difference(&out, &joseph);
+            println!(
+                "{} {form} vs joseph: columnwise {}, σ pointwise {sigma:.1e}",
+                approach.name(),
+                sci(&columns)
+            );
+            for (name, d) in COLUMNS.iter().zip(columns) {
+                assert!(
+                    d <= FORM_TOLERANCE,
+                    "{} {form}: {name} differs from Joseph by {d:e} relative",
+                    approach.name()
+                );
+            }
+            assert!(sigma <= FORM_TOLERANCE, "{form}: σ differ by {sigma:e}");
+            if form == FormKind::Joseph {
+                assert_eq!(out, joseph, "Joseph is the default");
+            }
+        }
+    }
+    let filtered = design::run(&rows, &DesignParams::default(), Approach::FilteredInput).unwrap();
+    for form in FormKind::ALL {
+        let out = design::run(&rows, &with(form), Approach::FilteredInput).unwrap();
+        assert_eq!(out, filtered, "{form}");
+    }
+}
+
+/// `--covariance` on the command line: the design example (no `--input`) with each form
+/// writes the Joseph form's CSVs to [`FORM_TOLERANCE`] and says which form it ran;
+/// `--input` runs of the golden recording in each form (and the alias `square-root`)
+/// reproduce the checked-in Joseph golden outputs to 1e-9 as [`golden_outputs`] does.
+#[test]
+fn command_line_runs_each_covariance_form() {
+    let dir = tempfile::tempdir().unwrap();
+    let design_run = |form: &str| {
+        let out_dir = dir.path().join(format!("design-{form}"));
+        let (ok, stdout, stderr) =
+            cli_with_stdout(&["--out-dir", out_dir.to_str().unwrap(), "--covariance", form]);
+        assert!(ok, "{form}: {stderr}");
+        assert!(
+            stdout.contains(&format!("van-loan discretizer, {form} covariance")),
+            "{form}: {stdout}"
+        );
+        out_dir
+    };
+    let joseph = design_run("joseph");
+    for form in ["ud", "sqrt"] {
+        let out_dir = design_run(form);
+        for approach in ["open-loop", "closed-loop"] {
+            let file = format!("{approach}.csv");
+            let (a, b) = (
+                read_output(&out_dir.join(&file)),
+                read_output(&joseph.join(&file)),
+            );
+            assert_eq!(a.len(), 6000);
+            let columns = column_relative_differences(&a, &b);
+            assert!(
+                columns.iter().all(|&d| d <= FORM_TOLERANCE),
+                "{form} {approach}: {columns:?}"
+            );
+        }
+    }
+
+    let input = data("ins_1d_input.csv");
+    for form in ["joseph", "ud", "sqrt", "square-root"] {
+        for approach in [Approach::OpenLoop, Approach::ClosedLoop] {
+            let output = dir.path().join(format!("{form}-{}.csv", approach.name()));
+            let (ok, stdout, stderr) = cli_with_stdout(&[
+                "--input",
+                input.to_str().unwrap(),
+                "--output",
+                output.to_str().unwrap(),
+                "--mode",
+                approach.name(),
+                "--covariance",
+                form,
+            ]);
+            assert!(ok, "{form}: {stderr}");
+            let canonical = if form == "square-root" { "sqrt" } else { form };
+            assert!(
+                stdout.contains(&format!("({canonical} covariance)")),
+                "{stdout}"
+            );
+            let golden = read_output(&data(&format!("ins_1d_golden_{}.csv", approach.name())));
+            let d = max_difference(&read_output(&output), &golden);
+            assert!(d <= 1e-9, "{form} {}: {d:e} from golden", approach.name());
+        }
+    }
+}
+
+/// The ill-conditioned case: a fix every 100 rows (rows 0, 100, 200, …: file lines 2, 102,
+/// 202, …, the header being line 1), a huge initial uncertainty and a precise fix
+/// (`--sigma-p0 1e6 --sigma-v0 1e6 --sigma-p 1e-3`: $P^-/R = 10^{18}$ at the first fix).
+///
+/// - UD and square root: the run succeeds, open and closed loop; every σ in the output is
+///   finite and positive, σ_p is the fix's 1e-3 m at every fix, and the two forms agree
+///   (observed: 5e-13 relative, columnwise; 1e-9 asserted).
+/// - Joseph: the first fix (row 0, line 2) *is* processed — its Joseph update is exact for
+///   a diagonal prior — but it leaves $P$ with σ_p = 1e-3 m beside σ_v = 1e6 m/s, and
+///   after five propagations the Schur complement of the position variance
+///   (≈ 1e-6/(k·dt)² m²/s² against σ_v² = 1e12) is below the rounding of the velocity
+///   variance: the time update at row 5 (line 7, t = 0.05 s, a row without a fix) yields a
+///   $P$ that is not positive definite (LDLᵀ pivot 1 exactly zero), so the run is refused
+///   there with a message naming line 7, and no output file is left behind. It never gets
+///   to refuse a fix.
+#[test]
+fn ill_conditioned_recording_factored_forms_succeed_joseph_refuses() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec.csv");
+    let (ok, stderr) = cli(&[
+        "--simulate",
+        "--seed",
+        "5",
+        "--duration",
+        "20",
+        "--fix-every",
+        "100",
+        "--output",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    let rows = files::read_input(&rec, 100.0).unwrap();
+    assert_eq!(rows.len(), 2000);
+    let fixes: Vec<usize> = (0..rows.len()).filter(|&k| rows[k].pos.is_some()).collect();
+    assert_eq!(fixes, (0..20).map(|i| 100 * i).collect::<Vec<_>>());
+    // The file's line of row k is k + 2: row 0 is line 2, the first fix.
+    let text = std::fs::read_to_string(&rec).unwrap();
+    let line2: Vec<&str> = text.lines().nth(1).unwrap().split(',').collect();
+    assert!(line2[0].parse::<f64>().unwrap() == 0.0 && !line2[2].is_empty());
+
+    let flags = [
+        "--sigma-p0",
+        "1e6",
+        "--sigma-v0",
+        "1e6",
+        "--sigma-p",
+        "1e-3",
+    ];
+    let run = |form: &str, mode: &str| {
+        let output = dir.path().join(format!("{form}-{mode}.csv"));
+        let mut args = vec![
+            "--input",
+            rec.to_str().unwrap(),
+            "--output",
+            output.to_str().unwrap(),
+            "--mode",
+            mode,
+            "--covariance",
+            form,
+        ];
+        args.extend(flags);
+        let (ok, stderr) = cli(&args);
+        (ok, stderr, output)
+    };
+    for mode in ["open-loop", "closed-loop"] {
+        let mut outputs = Vec::new();
+        for form in ["ud", "sqrt"] {
+            let (ok, stderr, output) = run(form, mode);
+            assert!(ok, "{form} {mode}: {stderr}");
+            let out = read_output(&output);
+            assert_eq!(out.len(), rows.len());
+            for r in &out {
+                let s = r.sigma.unwrap();
+                assert!(
+                    s.iter().all(|x| x.is_finite() && *x > 0.0),
+                    "{form} {mode}: σ = {s:?} at t = {}",
+                    r.t
+                );
+                assert!(r.p.is_finite() && r.v.is_finite() && r.b.is_finite());
+            }
+            for &k in &fixes {
+                let sp = out[k].sigma.unwrap()[0];
+                assert!(sp > 0.0 && sp <= 1e-3 * (1.0 + 1e-9), "σ_p {sp} at row {k}");
+            }
+            outputs.push(out);
+        }
+        let columns = column_relative_differences(&outputs[0], &outputs[1]);
+        println!(
+            "{mode}: ud vs sqrt on the ill-conditioned run, columnwise {}",
+            sci(&columns)
+        );
+        assert!(columns.iter().all(|&d| d <= 1e-9), "{mode}: {columns:?}");
+
+        // Joseph: refused at line 7 (row 5), nothing written.
+        let (ok, stderr, output) = run("joseph", mode);
+        assert!(!ok, "joseph {mode} accepted");
+        let expected = format!("{}: line 7: row 5 (t = 0.05 s): ", rec.display());
+        assert!(
+            stderr.contains(&expected)
+                && stderr.contains("state covariance P is not positive definite"),
+            "joseph {mode}: stderr {stderr:?}"
+        );
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(!output.exists(), "joseph {mode}: output left behind");
+    }
+    // Only the recording, its truth and the factored forms' outputs: no temporary files.
+    let mut left: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(
+        left,
+        [
+            "rec.csv",
+            "rec_truth.csv",
+            "sqrt-closed-loop.csv",
+            "sqrt-open-loop.csv",
+            "ud-closed-loop.csv",
+            "ud-open-loop.csv"
+        ]
+    );
+
+    // The same in the library, step by step: the fix at row 0 is accepted, the propagation
+    // of row 5 refused (the filter unchanged by the refusal).
+    let params = DesignParams {
+        sigma_p0: 1e6,
+        sigma_v0: 1e6,
+        sigma_p: 1e-3,
+        ..DesignParams::default()
+    };
+    for approach in [Approach::OpenLoop, Approach::ClosedLoop] {
+        match design::run(&rows, &params, approach) {
+            Err(e) => {
+                assert_eq!((e.row, e.t), (5, 0.05));
+                assert!(matches!(
+                    e.error,
+                    Error::NotPositiveDefinite {
+                        quantity: Quantity::Covariance,
+                        pivot: 1,
+                        ..
+                    }
+                ));
+            }
+            Ok(_) => panic!("{}: Joseph accepted", approach.name()),
+        }
+    }
+    let mut filter = aided_filter(&params, Compensation::ClosedLoop).unwrap();
+    let fix = estim::nav::position_fix(params.sigma_p).unwrap();
+    let z = estim::nalgebra::Vector1::new(rows[0].pos.unwrap());
+    let expected = estim::nalgebra::Vector1::new(filter.mechanization().nominal().p);
+    filter.aid(&fix, &z, &expected).unwrap();
+    for r in &rows[..5] {
+        filter.propagate(&r.accel, 0.01).unwrap();
+    }
+    let before = filter.error_estimate();
+    assert!(filter.propagate(&rows[5].accel, 0.01).is_err());
+    assert_eq!(filter.error_estimate(), before, "a refusal changes nothing");
+
+    // Without the fix at row 0 the first fix is row 100 (line 102): Joseph processes that
+    // one too and refuses a later propagation (observed: row 187), never a fix; UD and
+    // square root run through.
+    let mut late = rows.clone();
+    late[0].pos = None;
+    match design::run(&late, &params, Approach::ClosedLoop) {
+        Err(e) => {
+            println!(
+                "joseph without the row-0 fix: refused at row {}: {}",
+                e.row, e.error
+            );
+            assert!(
+                e.row > 100 && e.row < 200 && late[e.row].pos.is_none(),
+                "{e}"
+            );
+        }
+        Ok(_) => panic!("Joseph accepted"),
+    }
+    for form in [FormKind::Ud, FormKind::SquareRoot] {
+        let p = DesignParams {
+            covariance: form,
+            ..params
+        };
+        let out = design::run(&late, &p, Approach::ClosedLoop).unwrap();
+        assert!(
+            out.iter()
+                .all(|r| r.sigma.unwrap().iter().all(|s| s.is_finite() && *s > 0.0))
+        );
+    }
+}
+
+/// An unknown form is refused by the command line, naming the flag and the choices, and
+/// `--covariance` conflicts with `--simulate` (which runs no filter), as `--mode` does.
+#[test]
+fn command_line_refuses_unknown_covariance_form() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = data("ins_1d_input.csv");
+    let output = dir.path().join("out.csv");
+    let (ok, stderr) = cli(&[
+        "--input",
+        input.to_str().unwrap(),
+        "--output",
+        output.to_str().unwrap(),
+        "--covariance",
+        "bogus",
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("invalid value 'bogus' for '--covariance <COVARIANCE>'")
+            && stderr.contains("[possible values: joseph, ud, sqrt]"),
+        "{stderr:?}"
+    );
+    assert!(!output.exists());
+    let rec = dir.path().join("rec.csv");
+    let (ok, stderr) = cli(&[
+        "--simulate",
+        "--output",
+        rec.to_str().unwrap(),
+        "--covariance",
+        "ud",
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("'--simulate' cannot be used with '--covariance <COVARIANCE>'"),
+        "{stderr:?}"
+    );
+    assert!(!rec.exists());
 }

@@ -197,9 +197,10 @@ pub fn aided_filter_with<F: CovarianceForm>(
 ///
 /// # Errors
 /// [`RunError`] naming the row whose step failed: an invalid parameter (row 0), or the
-/// first fix or propagation the filter refused — with the [`Joseph`] form, for instance, a
-/// fix whose update would not leave $P$ positive definite to working precision (a huge
-/// initial σ with a precise fix); the UD and square-root forms process it.
+/// first fix or propagation the filter refused. With the [`Joseph`] form, for instance, a
+/// huge initial σ and a precise fix leave $P$ so ill-conditioned that a few propagations
+/// later it is no longer positive definite to working precision and that time update is
+/// refused (at a row without a fix); the UD and square-root forms run through.
 pub fn run(
     rows: &[InputRow],
     params: &DesignParams,

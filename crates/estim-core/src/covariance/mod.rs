@@ -20,7 +20,7 @@
 //! $z'$ are processed one by one with variances $D_R$ (SPEC.md §6). $Q_d$ is factored
 //! $Q_d = G_q D_q G_q^\mathsf{T}$ once per distinct $Q_d$ (the factor is cached).
 
-use crate::linalg::{Udu, ldl, solve_unit_upper, udu};
+use crate::linalg::{PsdFactor, Udu, psd_factor, solve_unit_upper, udu};
 use crate::{Error, Innovation, Quantity, Real};
 use core::fmt::Debug;
 use core::hash::Hash;
@@ -259,7 +259,7 @@ pub(crate) fn decorrelate<T: Real, const N: usize, const M: usize>(
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct NoiseFactor<T: Real, const N: usize> {
     q: SMatrix<T, N, N>,
-    factor: Udu<T, N>,
+    factor: PsdFactor<T, N>,
     valid: bool,
 }
 
@@ -268,23 +268,25 @@ impl<T: Real, const N: usize> NoiseFactor<T, N> {
     pub(crate) fn empty() -> Self {
         Self {
             q: SMatrix::zeros(),
-            factor: Udu {
-                u: SMatrix::identity(),
+            factor: PsdFactor {
+                g: SMatrix::identity(),
                 d: SVector::zeros(),
+                diagonal: true,
             },
             valid: false,
         }
     }
 
-    /// The factor $Q_d = G D_q G^\mathsf{T}$ ($G$ unit lower triangular) of `q`, from the cache when `q` is the matrix last factored (compared
+    /// The factor $Q_d = G D_q G^\mathsf{T}$ of `q` ([`psd_factor`]), from the cache when `q`
+    /// is the matrix last factored (compared
     /// entry by entry: $O(n^2)$ against the $O(n^3)$ factorization).
     ///
     /// # Errors
     /// [`Error::NotPositiveDefinite`] for [`Quantity::ProcessNoise`] if $Q_d$ is indefinite.
     #[inline]
-    pub(crate) fn of(&mut self, q: &SMatrix<T, N, N>) -> Result<&Udu<T, N>, Error> {
+    pub(crate) fn of(&mut self, q: &SMatrix<T, N, N>) -> Result<&PsdFactor<T, N>, Error> {
         if !(self.valid && self.q == *q) {
-            self.factor = ldl(q, false, Quantity::ProcessNoise)?;
+            self.factor = psd_factor(q, Quantity::ProcessNoise)?;
             self.q = *q;
             self.valid = true;
         }

@@ -120,8 +120,14 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         _tail: usize,
     ) -> Result<(), Error> {
         let g = *self.noise.of(q)?;
-        let s = householder(&widen(phi), &widen(&self.s), &widen(&g.u), &widen(&g.d))
-            .map_err(|(i, sigma)| refusal(i, sigma))?;
+        let s = householder(
+            &widen(phi),
+            &widen(&self.s),
+            &widen(&g.g),
+            &widen(&g.d),
+            g.diagonal,
+        )
+        .map_err(|(i, sigma)| refusal(i, sigma))?;
         let r = narrow::<T, N, N>(&s);
         finish(self, r, state, -T::zero())
     }
@@ -253,8 +259,8 @@ fn householder<const N: usize>(
     s_prior: &SMatrix<f64, N, N>,
     g: &SMatrix<f64, N, N>,
     d_noise: &SVector<f64, N>,
+    diagonal_noise: bool,
 ) -> Result<SMatrix<f64, N, N>, (usize, f64)> {
-    let diagonal_noise = *g == SMatrix::<f64, N, N>::identity();
     let mut top = (phi * s_prior).transpose();
     let mut bottom = g.transpose();
     for k in 0..N {

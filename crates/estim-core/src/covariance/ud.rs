@@ -112,8 +112,8 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
     }
 
     /// Thornton's modified weighted Gram–Schmidt time update (Thornton & Bierman 1977;
-    /// Bierman 1977, ch. VI), in this ordering: with $Q_d = G D_q G^\mathsf{T}$ ($G$ unit
-    /// lower triangular), the rows $w_i$ of $W = [\Phi L\ \ G]$ are orthogonalized from the
+    /// Bierman 1977, ch. VI), in this ordering: with $Q_d = G D_q G^\mathsf{T}$ (factored with
+    /// diagonal pivoting, cached), the rows $w_i$ of $W = [\Phi L\ \ G]$ are orthogonalized from the
     /// first to the last in the weights $\bar D = \mathrm{diag}(D, D_q)$:
     /// $$D^-\_j = w_j \bar D w_j^\mathsf{T},\qquad
     ///   L^-\_{ij} = w_i \bar D w_j^\mathsf{T} / D^-\_j,\qquad
@@ -138,7 +138,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             &widen(phi),
             &widen(&self.l),
             &widen(&self.d),
-            &widen(&g.u),
+            &widen(&g.g),
             &widen(&g.d),
         )
         .map_err(|(j, dj)| refusal(j, dj))?;
@@ -273,7 +273,7 @@ fn finish<T: Real, const N: usize>(
 /// Thornton's MWGS in `f64` (see [`UdFactor::predict`]): the factor $(L^-, D^-)$ of
 /// $W \bar D W^\mathsf{T}$ with $W = [\Phi L\ \ G]$, $\bar D = \mathrm{diag}(D, D_q)$, or the
 /// first pivot that is not positive and finite. The rows of $W$ are kept as columns of
-/// $W^\mathsf{T}$ (contiguous), and the $G$ part of row $i$ stays zero after column $i$.
+/// $W^\mathsf{T}$ (contiguous).
 fn mwgs<const N: usize>(
     phi: &SMatrix<f64, N, N>,
     l_prior: &SMatrix<f64, N, N>,
@@ -294,7 +294,7 @@ fn mwgs<const N: usize>(
         for k in 0..N {
             dj += wa[(k, j)] * ca[k];
         }
-        for k in 0..=j {
+        for k in 0..N {
             dj += wb[(k, j)] * cb[k];
         }
         if !usable_pivot(dj) {
@@ -307,7 +307,7 @@ fn mwgs<const N: usize>(
             for k in 0..N {
                 v += wa[(k, i)] * ca[k];
             }
-            for k in 0..=j {
+            for k in 0..N {
                 v += wb[(k, i)] * cb[k];
             }
             let lij = v * inv;
@@ -316,7 +316,7 @@ fn mwgs<const N: usize>(
                 let w = wa[(k, j)];
                 wa[(k, i)] -= lij * w;
             }
-            for k in 0..=j {
+            for k in 0..N {
                 let w = wb[(k, j)];
                 wb[(k, i)] -= lij * w;
             }

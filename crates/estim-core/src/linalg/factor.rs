@@ -27,9 +27,11 @@ pub(crate) struct Udu<T: Real, const N: usize> {
 ///
 /// With `definite`, every pivot must exceed $\varepsilon\\,a_{jj}$ and have a finite
 /// reciprocal (a covariance $P$). Without it the matrix may be positive *semi*-definite (a
-/// $Q_d$ or an $R$): a pivot within $N\varepsilon\\,a_{jj}$ of zero is zero, and then the
-/// rest of its column must vanish too (to $\sqrt\varepsilon\\,\sqrt{a_{ii} a_{jj}}$), or the
-/// matrix is indefinite; that column of $U$ is set to the unit vector.
+/// $Q_d$ or an $R$): a pivot within $N\varepsilon\\,\max_k a_{kk}$ of zero is zero (the
+/// rounding of a pivot of a singular matrix scales with the whole matrix, not with its own
+/// diagonal entry), and then the rest of its column must vanish too, to
+/// $\sqrt{\varepsilon\\,a_{ii} \max_k a_{kk}}$, or the matrix is indefinite; that column of
+/// $U$ is set to the unit vector.
 ///
 /// # Errors
 /// [`Error::NotPositiveDefinite`] for `quantity`, naming the failing pivot (NaN and
@@ -43,6 +45,11 @@ pub(crate) fn udu<T: Real, const N: usize>(
     let n = T::lit(N as f64);
     let mut u = SMatrix::<T, N, N>::identity();
     let mut d = SVector::<T, N>::zeros();
+    let mut largest = T::zero();
+    for k in 0..N {
+        largest = largest.max(a[(k, k)].abs());
+    }
+    let zero_pivot = n * eps * largest;
     for j in (0..N).rev() {
         let ajj = a[(j, j)];
         let mut dj = ajj;
@@ -54,19 +61,19 @@ pub(crate) fn udu<T: Real, const N: usize>(
         let accepted = if definite {
             dj > eps * ajj && dj < T::lit(f64::INFINITY) && is_finite(inv)
         } else {
-            dj >= -(n * eps * ajj) && dj < T::lit(f64::INFINITY)
+            dj >= -zero_pivot && dj < T::lit(f64::INFINITY)
         };
         if !accepted {
             return Err(refusal(quantity, j, dj));
         }
-        if !definite && (dj <= n * eps * ajj || !is_finite(inv)) {
+        if !definite && (dj <= zero_pivot || !is_finite(inv)) {
             // A zero pivot: what is left of the column must be zero as well.
             for i in 0..j {
                 let mut v = a[(j, i)];
                 for k in (j + 1)..N {
                     v -= u[(i, k)] * u[(j, k)] * d[k];
                 }
-                let tol = eps.sqrt() * (a[(i, i)].abs() * ajj.abs()).sqrt();
+                let tol = (eps * a[(i, i)].abs() * largest).sqrt();
                 if v.abs() > tol || !is_finite(v) {
                     return Err(refusal(quantity, j, dj));
                 }
@@ -112,6 +119,116 @@ pub(crate) fn ldl<T: Real, const N: usize>(
         }),
         Err(e) => Err(e),
     }
+}
+
+/// A factor $A = G D G^\mathsf{T}$ of a positive semi-definite matrix with $D \ge 0$ and
+/// $G$ a permuted unit lower-triangular matrix (columns past the rank are zero, with
+/// $D = 0$), from [`psd_factor`]. `diagonal` records that $A$ was diagonal, and then
+/// $G = I$.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PsdFactor<T: Real, const N: usize> {
+    pub(crate) g: SMatrix<T, N, N>,
+    pub(crate) d: SVector<T, N>,
+    pub(crate) diagonal: bool,
+}
+
+/// Factors a symmetric positive semi-definite matrix (its lower triangle is read) as
+/// $G D G^\mathsf{T}$ by the outer-product $LDL^\mathsf{T}$ with diagonal pivoting: each
+/// step eliminates the largest remaining diagonal entry, so no multiplier exceeds 1 in
+/// magnitude and the rank is revealed — the factorization stops when the largest remaining
+/// diagonal is within $N\varepsilon \max_k a_{kk}$ of zero. Then what remains must be
+/// zero to rounding (no diagonal entry below $-N\varepsilon\max_k a_{kk}$, no entry larger
+/// than $\sqrt{|r_{ii} r_{jj}|}$ plus that), or the matrix is indefinite. A diagonal matrix
+/// is its own factor ($G = I$). Without pivoting, a small pivot amplifies the rounding of
+/// every later one by its reciprocal, and an exactly singular $Q_d$ can end on a pivot of
+/// $-30\varepsilon$.
+///
+/// # Errors
+/// [`Error::NotPositiveDefinite`] for `quantity` (indefinite, or not finite).
+pub(crate) fn psd_factor<T: Real, const N: usize>(
+    a: &SMatrix<T, N, N>,
+    quantity: Quantity,
+) -> Result<PsdFactor<T, N>, Error> {
+    let diagonal = (0..N).all(|j| ((j + 1)..N).all(|i| a[(i, j)] == T::zero()));
+    if diagonal {
+        for j in 0..N {
+            if !(a[(j, j)] >= T::zero() && is_finite(a[(j, j)])) {
+                return Err(refusal(quantity, j, a[(j, j)]));
+            }
+        }
+        return Ok(PsdFactor {
+            g: SMatrix::identity(),
+            d: a.diagonal(),
+            diagonal: true,
+        });
+    }
+    let eps = T::default_epsilon();
+    let mut r = SMatrix::<T, N, N>::from_fn(|i, j| if i >= j { a[(i, j)] } else { a[(j, i)] });
+    let mut largest = T::zero();
+    for k in 0..N {
+        largest = largest.max(r[(k, k)].abs());
+    }
+    let tol = T::lit(N as f64) * eps * largest;
+    let mut remaining = [true; N];
+    let mut g = SMatrix::<T, N, N>::zeros();
+    let mut d = SVector::<T, N>::zeros();
+    for step in 0..N {
+        let mut pivot = None;
+        for k in 0..N {
+            if remaining[k] && pivot.is_none_or(|p: usize| r[(k, k)] > r[(p, p)]) {
+                pivot = Some(k);
+            }
+        }
+        let Some(c) = pivot else { break };
+        let dc = r[(c, c)];
+        if !is_finite(dc) {
+            return Err(refusal(quantity, c, dc));
+        }
+        if dc <= tol {
+            break;
+        }
+        remaining[c] = false;
+        d[step] = dc;
+        g[(c, step)] = T::one();
+        let inv = T::one() / dc;
+        for i in 0..N {
+            if remaining[i] {
+                g[(i, step)] = r[(i, c)] * inv;
+            }
+        }
+        for j in 0..N {
+            if !remaining[j] {
+                continue;
+            }
+            for i in 0..N {
+                if remaining[i] {
+                    let v = r[(i, c)] * g[(j, step)];
+                    r[(i, j)] -= v;
+                }
+            }
+        }
+    }
+    for j in 0..N {
+        if !remaining[j] {
+            continue;
+        }
+        if !(r[(j, j)] >= -tol) {
+            return Err(refusal(quantity, j, r[(j, j)]));
+        }
+        for i in 0..N {
+            if remaining[i] && i != j {
+                let bound = (r[(i, i)].abs() * r[(j, j)].abs()).sqrt() + tol;
+                if r[(i, j)].abs() > bound || !is_finite(r[(i, j)]) {
+                    return Err(refusal(quantity, j, T::zero()));
+                }
+            }
+        }
+    }
+    Ok(PsdFactor {
+        g,
+        d,
+        diagonal: false,
+    })
 }
 
 /// The error of a refused pivot, off the hot path.
@@ -211,6 +328,35 @@ mod tests {
         // The same pivots as the LDLᵀ of the core.
         let l = crate::linalg::Ldlt::new(&a, Quantity::Covariance).unwrap();
         assert!((l.d() - f.d).abs().max() < 1e-14);
+    }
+
+    #[test]
+    fn pivoted_factor_of_semidefinite_matrices() {
+        let rebuild = |f: &PsdFactor<f64, 3>| f.g * Matrix3::from_diagonal(&f.d) * f.g.transpose();
+        let a = Matrix3::new(4.0, 2.0, 0.6, 2.0, 5.0, 1.0, 0.6, 1.0, 3.0);
+        let f = psd_factor(&a, Quantity::ProcessNoise).unwrap();
+        assert!((rebuild(&f) - a).abs().max() < 1e-14);
+        assert!(f.g.iter().all(|v| v.abs() <= 1.0));
+        // Rank one and rank two, exactly singular.
+        let v = Vector3::new(1.0, -2.0, 0.5);
+        let w = Vector3::new(0.3, 0.1, -1.0);
+        for q in [v * v.transpose(), v * v.transpose() + w * w.transpose()] {
+            let f = psd_factor(&q, Quantity::ProcessNoise).unwrap();
+            assert!((rebuild(&f) - q).abs().max() < 1e-14);
+        }
+        let diag = Matrix3::from_diagonal(&Vector3::new(0.0, 2.0, 0.0));
+        let f = psd_factor(&diag, Quantity::ProcessNoise).unwrap();
+        assert!(f.diagonal);
+        assert_eq!(rebuild(&f), diag);
+        // Indefinite: a zero diagonal with a non-zero entry, a negative eigenvalue, NaN.
+        for bad in [
+            Matrix3::new(0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0),
+            Matrix3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+            Matrix3::new(1.0, 0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0, 1.0),
+            Matrix3::new(1.0, 0.5, 0.0, 0.5, f64::NAN, 0.0, 0.0, 0.0, 1.0),
+        ] {
+            assert!(psd_factor(&bad, Quantity::ProcessNoise).is_err(), "{bad}");
+        }
     }
 
     #[test]

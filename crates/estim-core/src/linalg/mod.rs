@@ -12,7 +12,7 @@ mod factor;
 mod kernel;
 mod ldlt;
 
-pub(crate) use factor::{Udu, ldl, solve_unit_upper, udu};
+pub(crate) use factor::{PsdFactor, Udu, ldl, psd_factor, solve_unit_upper, udu};
 pub(crate) use kernel::{
     product_columns, product_columns_checked, product_columns_within, skips_row_blocks,
 };
