@@ -212,7 +212,7 @@ pub(crate) fn psd_factor<T: Real, const N: usize>(
         if !remaining[j] {
             continue;
         }
-        if !(r[(j, j)] >= -tol) {
+        if r[(j, j)] < -tol || !is_finite(r[(j, j)]) {
             return Err(refusal(quantity, j, r[(j, j)]));
         }
         for i in 0..N {
