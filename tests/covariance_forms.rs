@@ -974,3 +974,70 @@ mod properties {
         }
     }
 }
+
+/// The RTS smoother works from each form's output: a `ForwardPass` in every form over the
+/// same 2-D constant-velocity run (position fixes, every third step missing) smooths to the
+/// same estimates as the Joseph form's, to 1e-10 scaled, and the smoothed covariance is never
+/// larger than the filtered one.
+#[test]
+fn the_rts_smoother_runs_on_every_form() {
+    use estim::{ForwardPass, rts_smooth};
+    let (system, noise) = estim::models::constant_velocity_2d(0.5).unwrap();
+    let process = Discretized::new(system, noise, Method::VanLoan, 0.1).unwrap();
+    let h = SMatrix::<f64, 2, 4>::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
+    let sensor =
+        LinearMeasurement::new(h, SMatrix::<f64, 2, 2>::new(2.25, 0.5, 0.5, 2.25)).unwrap();
+    let model = (process, sensor);
+    fn smoothed<F: CovarianceForm>(
+        form: F,
+        model: &(impl ProcessModel<f64, 4>, impl MeasurementModel<f64, 4, 2>),
+    ) -> (Vec<Estimate<f64, 4>>, Vec<Estimate<f64, 4>>) {
+        let prior =
+            Estimate::new(SVector::zeros(), SMatrix::<f64, 4, 4>::identity() * 100.0).unwrap();
+        let mut pass = ForwardPass::new(KalmanFilter::with_form(form, prior).unwrap());
+        for k in 0..200 {
+            if k > 0 {
+                pass.predict(&model.0, 0.1).unwrap();
+            }
+            if k % 3 != 2 {
+                let t = k as f64 * 0.1;
+                let z = SVector::<f64, 2>::new(t.sin() * 5.0, t.cos() * 3.0);
+                pass.update(&model.1, &z).unwrap();
+            }
+        }
+        let records = pass.into_records();
+        let filtered = records.iter().map(|r| r.filtered).collect();
+        (rts_smooth(&records).unwrap(), filtered)
+    }
+    let (joseph, _) = smoothed(Joseph, &model);
+    for (name, (got, filtered)) in [
+        ("ud", smoothed(Ud, &model)),
+        ("sqrt", smoothed(SquareRoot, &model)),
+    ] {
+        for (k, ((a, b), f)) in got.iter().zip(&joseph).zip(&filtered).enumerate() {
+            let d = properties_difference(a, b);
+            assert!(
+                d <= 1e-10,
+                "{name} at {k}: smoothed differs from the Joseph form's by {d:e}"
+            );
+            for i in 0..4 {
+                assert!(a.covariance()[(i, i)] <= f.covariance()[(i, i)] * (1.0 + 1e-12));
+            }
+        }
+    }
+}
+
+/// The scaled difference of two estimates: $x_i$ by $|x_i| + \sqrt{P_{ii}}$, $P_{ij}$ by
+/// $\sqrt{P_{ii}P_{jj}}$ (of `b`).
+pub fn properties_difference<const N: usize>(a: &Estimate<f64, N>, b: &Estimate<f64, N>) -> f64 {
+    let (x, p) = (a.state(), a.covariance());
+    let (rx, rp) = (b.state(), b.covariance());
+    let mut worst = 0.0_f64;
+    for i in 0..N {
+        worst = worst.max((x[i] - rx[i]).abs() / (rx[i].abs() + rp[(i, i)].sqrt()));
+        for j in 0..N {
+            worst = worst.max((p[(i, j)] - rp[(i, j)]).abs() / (rp[(i, i)] * rp[(j, j)]).sqrt());
+        }
+    }
+    worst
+}

@@ -1,6 +1,7 @@
 //! Zero heap allocation in predict and update: a counting global allocator records every
 //! allocation made on this test's thread while counting is switched on, and many filter
-//! steps of several sizes, in f64 and f32 (dense and selector measurements), and of the
+//! steps of several sizes, in f64 and f32, in every covariance form (dense and selector
+//! measurements), and of the
 //! rest of the family (aided INS, EKF, RTS smoother), must make none.
 //!
 //! This binary holds a single test so no other test thread allocates concurrently; the
@@ -58,8 +59,10 @@ fn allocations_in(f: impl FnOnce()) -> usize {
     ALLOCATIONS.with(|n| n.get())
 }
 
-/// `steps` predict/update cycles of an `N`-state filter with `M` measurements.
-fn run<T: Real, const N: usize, const M: usize>(steps: usize) -> usize {
+/// `steps` predict/update cycles of an `N`-state filter with `M` measurements in the
+/// covariance form `form` (a dense and a selector H, a refusal, the NEES and the estimate's
+/// reconstruction included).
+fn run<T: Real, F: CovarianceForm, const N: usize, const M: usize>(form: F, steps: usize) -> usize {
     let phi = SMatrix::<T, N, N>::from_fn(|i, j| {
         if i == j {
             T::lit(0.99)
@@ -81,8 +84,11 @@ fn run<T: Real, const N: usize, const M: usize>(steps: usize) -> usize {
         SMatrix::<T, M, M>::identity() * T::lit(0.5),
     )
     .unwrap();
-    let mut kf =
-        KalmanFilter::new(Estimate::new(SVector::zeros(), SMatrix::<T, N, N>::identity()).unwrap());
+    let mut kf = KalmanFilter::with_form(
+        form,
+        Estimate::new(SVector::zeros(), SMatrix::<T, N, N>::identity()).unwrap(),
+    )
+    .unwrap();
     let mut nis_sum = T::zero();
     let count = allocations_in(|| {
         for k in 0..steps {
@@ -95,6 +101,8 @@ fn run<T: Real, const N: usize, const M: usize>(steps: usize) -> usize {
             assert!(kf.update(&sensor, &bad).is_err());
             assert!(kf.estimate().nees(&SVector::zeros()).is_ok());
             assert!(linalg::Ldlt::new(&kf.covariance(), estim::Quantity::Covariance).is_ok());
+            nis_sum += kf.innovation(&sensor, &z).unwrap().nis;
+            assert!(kf.std_devs().iter().all(|s| s.is_finite()));
         }
     });
     assert!(nis_sum.is_finite());
@@ -170,15 +178,30 @@ fn predict_and_update_never_allocate() {
         1
     );
 
-    let results = [
-        ("f64 n=3 m=1", run::<f64, 3, 1>(10_000)),
-        ("f64 n=6 m=3", run::<f64, 6, 3>(10_000)),
-        ("f64 n=15 m=6", run::<f64, 15, 6>(2_000)),
-        ("f32 n=3 m=1", run::<f32, 3, 1>(10_000)),
-        ("f32 n=6 m=3", run::<f32, 6, 3>(10_000)),
-        ("f32 n=15 m=6", run::<f32, 15, 6>(2_000)),
-        ("aided INS, EKF, RTS", family(2_000)),
-    ];
+    let mut results = Vec::new();
+    macro_rules! every_form {
+        ($t:ty, $n:literal, $m:literal, $steps:expr) => {
+            results.push((
+                concat!(stringify!($t), " n=", $n, " m=", $m, " joseph"),
+                run::<$t, _, $n, $m>(Joseph, $steps),
+            ));
+            results.push((
+                concat!(stringify!($t), " n=", $n, " m=", $m, " ud"),
+                run::<$t, _, $n, $m>(Ud, $steps),
+            ));
+            results.push((
+                concat!(stringify!($t), " n=", $n, " m=", $m, " sqrt"),
+                run::<$t, _, $n, $m>(SquareRoot, $steps),
+            ));
+        };
+    }
+    every_form!(f64, 3, 1, 10_000);
+    every_form!(f64, 6, 3, 10_000);
+    every_form!(f64, 15, 6, 2_000);
+    every_form!(f32, 3, 1, 10_000);
+    every_form!(f32, 6, 3, 10_000);
+    every_form!(f32, 15, 6, 2_000);
+    results.push(("aided INS, EKF, RTS", family(2_000)));
     for (case, count) in results {
         println!("{case}: {count} allocations");
         assert_eq!(count, 0, "{case} allocated {count} times");

@@ -12,10 +12,10 @@
 //! ```
 //!
 //! `--covariance joseph|ud|sqrt` chooses the covariance form of the error filter (SPEC.md
-//! §6; default `joseph`, the dense $P$). The factored forms `ud` and `sqrt` stay positive
+//! §6; default `joseph`, the dense P). The factored forms `ud` and `sqrt` stay positive
 //! definite at extreme conditioning — a huge initial σ with a precise fix, e.g.
-//! `--sigma-p0 1e6 --sigma-v0 1e6 --sigma-p 1e-3` — where the Joseph form may refuse a fix
-//! (the error names its line).
+//! `--sigma-p0 1e6 --sigma-v0 1e6 --sigma-p 1e-3` — where the Joseph form may refuse a
+//! step (the error names the input line, e.g. a time update soon after the first fix).
 //!
 //! Without arguments it simulates 60 s at 100 Hz with SPEC.md §5.1's defaults and a fixed
 //! seed, runs the three approaches, writes the CSVs and SVG plots under `target/ins_1d/`
@@ -124,7 +124,7 @@ struct Cli {
     /// The covariance form of the error filter (open and closed loop; SPEC.md §6). joseph:
     /// the default, the dense P. ud / sqrt: factored forms that stay positive definite at
     /// extreme conditioning — use them with a huge initial σ and a precise fix (e.g.
-    /// --sigma-p0 1e6 --sigma-p 1e-3), where the Joseph form may refuse a fix.
+    /// --sigma-p0 1e6 --sigma-p 1e-3), where the Joseph form may refuse a step.
     #[arg(long, value_enum, default_value_t = Covariance::Joseph)]
     covariance: Covariance,
     /// Seed of the simulation's one random generator.
