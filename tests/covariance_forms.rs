@@ -1041,3 +1041,48 @@ pub fn properties_difference<const N: usize>(a: &Estimate<f64, N>, b: &Estimate<
     }
     worst
 }
+
+/// A fix of the *trailing* state at `P⁻/R = 1e12` (the 2-state prior of
+/// [`a_position_fix_at_extreme_ratios_is_exact_in_every_form`] with H = [0 1]): the Joseph
+/// form is exact; the factored forms keep the variances exact and the result positive
+/// definite, but their off-diagonal entry loses digits — Bierman's and Carlson's updates are
+/// backward stable in $f = L^\mathsf{T} h^\mathsf{T}$, not in $h$, and this entry is that
+/// sensitive. The bound asserted, 1e-4, is the size of the loss measured (7.5e-6 UD, 2.8e-5 square root),
+/// rounded up to a power of ten, stated in the README as a limitation.
+#[test]
+fn a_fix_of_the_trailing_state_loses_digits_off_the_diagonal_in_the_factored_forms() {
+    let ratio = 1e12;
+    let p = SMatrix::<f64, 2, 2>::new(1.0, 0.9, 0.9, 1.0) * ratio;
+    let r = 1.0;
+    let d = p[(1, 1)] + r;
+    let want = SMatrix::<f64, 2, 2>::new(
+        p[(0, 0)] - p[(0, 1)] * p[(0, 1)] / d,
+        p[(0, 1)] * r / d,
+        p[(0, 1)] * r / d,
+        p[(1, 1)] * r / d,
+    );
+    let fix = LinearMeasurement::selecting([1], SMatrix::<f64, 1, 1>::new(r)).unwrap();
+    let prior = Estimate::new(SVector::<f64, 2>::zeros(), p).unwrap();
+    fn posterior<F: CovarianceForm>(
+        form: F,
+        prior: Estimate<f64, 2>,
+        fix: &LinearMeasurement<f64, 2, 1>,
+    ) -> SMatrix<f64, 2, 2> {
+        let mut kf = KalmanFilter::with_form(form, prior).unwrap();
+        kf.update(fix, &SVector::<f64, 1>::new(0.5)).unwrap();
+        kf.covariance()
+    }
+    let rel = |a: f64, b: f64| ((a - b) / b).abs();
+    let joseph = posterior(Joseph, prior, &fix);
+    assert!(entrywise_error(&to_dynamic(&joseph), &to_dynamic(&want)) <= 1e-9);
+    for (name, got) in [
+        ("ud", posterior(Ud, prior, &fix)),
+        ("sqrt", posterior(SquareRoot, prior, &fix)),
+    ] {
+        let off = rel(got[(0, 1)], want[(0, 1)]);
+        println!("{name}: trailing-state fix at 1e12, P⁺₀₁ off by {off:.1e}");
+        assert!(rel(got[(0, 0)], want[(0, 0)]) <= 1e-9, "{name}: P00");
+        assert!(rel(got[(1, 1)], want[(1, 1)]) <= 1e-9, "{name}: P11");
+        assert!(off <= 1e-4, "{name}: P01 off by {off:e}");
+    }
+}
