@@ -1,9 +1,10 @@
 //! The one criterion benchmark binary of estim (seeded inputs; compare implementations
 //! inside one run: ratios survive a noisy machine, absolute times do not).
 //!
-//! Run: `cargo bench --bench estim` (add a filter, e.g. `-- discretize`), then
-//! `python3 scripts/bench_ratios.py` for the medians and the ratios estim/baseline and
-//! estim/peer of every case.
+//! Run: `cargo bench --bench estim` (add a filter, e.g. `-- discretize` or
+//! `-- 'kalman/predict\+update'`), then `python3 scripts/bench_ratios.py` for the medians
+//! and, per case, the ratios of each of estim's covariance forms to its textbook baseline
+//! and to the peers, and of every robust form to the weak rank-2m step.
 
 use criterion::{criterion_group, criterion_main};
 

@@ -11,10 +11,15 @@
 //! python3 scripts/instructions.py
 //! ```
 //!
-//! Usage of the binary itself: `instructions IMPL TYPE CASE STEPS` with IMPL one of
-//! `estim`, `baseline`, `adskalman`, `multicalc`, TYPE `f64` or `f32`, CASE `n3m1`,
-//! `n6m3` or `n15m6`; it runs STEPS steps of predict+update (or, with a fifth argument
-//! `predict` or `update`, of that call alone).
+//! Usage of the binary itself: `instructions IMPL TYPE CASE STEPS` with IMPL one of the
+//! criterion subjects ([`IMPLS`]: `estim-joseph`, `estim-ud`, `estim-sqrt`, each also with
+//! `-selector`, `baseline-joseph`, `baseline-ud`, `baseline-sqrt`, `baseline-rank2m`,
+//! `adskalman`, `multicalc`), TYPE `f64` or `f32`, CASE `n3m1`, `n6m3` or `n15m6`; it runs
+//! STEPS steps of predict+update (or, with a fifth argument `predict` or `update`, of that
+//! call alone).
+//!
+//! `instructions ratios TYPE CASE [both|predict|update]` is the interleaved timer
+//! (`scripts/interleaved.py` runs it in several processes): see [`ratios`].
 
 #[path = "estim/baseline.rs"]
 mod baseline;
@@ -25,9 +30,10 @@ mod kalman;
 mod models;
 
 use estim::nalgebra::{Const, DimMin};
-use estim::prelude::Real;
+use estim::prelude::{Joseph, Real, SquareRoot, Ud};
 use kalman::{
-    AdsSubject, BaselineSubject, EstimSelectorSubject, EstimSubject, MulticalcSubject, Subject,
+    AdsSubject, BaselineJoseph, BaselineRank2m, BaselineSqrt, BaselineUd, EstimJoseph,
+    EstimSelectorSubject, EstimSqrt, EstimUd, MulticalcSubject, Subject,
 };
 use models::Model;
 use std::hint::black_box;
@@ -66,6 +72,22 @@ fn run<T, S: Subject<T, M>, const M: usize>(subject: &mut S, steps: usize, op: O
     }
 }
 
+/// Every implementation the binary runs, by its criterion name.
+const IMPLS: [&str; 12] = [
+    "estim-joseph",
+    "estim-joseph-selector",
+    "estim-ud",
+    "estim-ud-selector",
+    "estim-sqrt",
+    "estim-sqrt-selector",
+    "baseline-joseph",
+    "baseline-ud",
+    "baseline-sqrt",
+    "baseline-rank2m",
+    "adskalman",
+    "multicalc",
+];
+
 fn case<T, const N: usize, const M: usize>(
     implementation: &str,
     model: &Model<T, N, M>,
@@ -75,23 +97,79 @@ fn case<T, const N: usize, const M: usize>(
     T: Real + multicalc::Numeric,
     Const<M>: DimMin<Const<M>, Output = Const<M>>,
 {
+    let selector = "a selector H";
     match implementation {
-        "estim" => run(&mut EstimSubject::new(model), steps, op),
-        "estim-selector" => run(
-            &mut EstimSelectorSubject::new(model).expect("a selector H"),
+        "estim-joseph" => run(&mut EstimJoseph::new(model), steps, op),
+        "estim-ud" => run(&mut EstimUd::new(model), steps, op),
+        "estim-sqrt" => run(&mut EstimSqrt::new(model), steps, op),
+        "estim-joseph-selector" => run(
+            &mut EstimSelectorSubject::<Joseph, T, N, M>::new(model).expect(selector),
             steps,
             op,
         ),
-        "baseline" => run(&mut BaselineSubject::new(model), steps, op),
+        "estim-ud-selector" => run(
+            &mut EstimSelectorSubject::<Ud, T, N, M>::new(model).expect(selector),
+            steps,
+            op,
+        ),
+        "estim-sqrt-selector" => run(
+            &mut EstimSelectorSubject::<SquareRoot, T, N, M>::new(model).expect(selector),
+            steps,
+            op,
+        ),
+        "baseline-joseph" => run(&mut BaselineJoseph::new(model), steps, op),
+        "baseline-ud" => run(&mut BaselineUd::new(model), steps, op),
+        "baseline-sqrt" => run(&mut BaselineSqrt::new(model), steps, op),
+        "baseline-rank2m" => run(&mut BaselineRank2m::new(model), steps, op),
         "adskalman" => run(&mut AdsSubject::new(model), steps, op),
         "multicalc" => run(&mut MulticalcSubject::new(model), steps, op),
-        other => panic!("unknown implementation {other}"),
+        other => panic!(
+            "unknown implementation {other} (one of {})",
+            IMPLS.join(", ")
+        ),
     }
 }
 
-/// Interleaved timing: rounds of `steps` steps of estim, the baseline and adskalman in
-/// turn, printing the median over rounds of the time per step and of the ratios
-/// estim/baseline and estim/adskalman. Interleaving cancels the slow drifts of a shared
+/// The ratios the interleaved timer reports, numerator over denominator: each estim form
+/// over its textbook baseline, estim-joseph over adskalman, and every robust form (the
+/// baselines', then estim's) over the weak rank-2m step — what robustness costs.
+const RATIOS: [(&str, &str); 10] = [
+    ("estim-joseph", "baseline-joseph"),
+    ("estim-ud", "baseline-ud"),
+    ("estim-sqrt", "baseline-sqrt"),
+    ("estim-joseph", "adskalman"),
+    ("baseline-joseph", "baseline-rank2m"),
+    ("baseline-ud", "baseline-rank2m"),
+    ("baseline-sqrt", "baseline-rank2m"),
+    ("estim-joseph", "baseline-rank2m"),
+    ("estim-ud", "baseline-rank2m"),
+    ("estim-sqrt", "baseline-rank2m"),
+];
+
+/// One subject of the interleaved timer: its name, its run of `steps` steps and the time
+/// per step of each round, ns.
+struct Timed {
+    name: &'static str,
+    run: Box<dyn FnMut(usize)>,
+    ns: Vec<f64>,
+}
+
+fn timed<T, S, const M: usize>(mut subject: S, op: Op) -> Timed
+where
+    S: Subject<T, M> + 'static,
+{
+    Timed {
+        name: S::NAME,
+        run: Box::new(move |steps| run(&mut subject, steps, op)),
+        ns: Vec::new(),
+    }
+}
+
+/// Interleaved timing: rounds of `steps` steps of estim in each form (`estim-joseph`,
+/// `estim-ud`, `estim-sqrt`), the textbook baselines in the same forms, the rank-2m
+/// baseline and adskalman in turn; prints per subject the median over rounds of the time
+/// per step (`time NAME NS`), and per ratio of [`RATIOS`] the median over rounds of the
+/// round's ratio (`ratio NUM/DEN VALUE`). Interleaving cancels the slow drifts of a shared
 /// machine that separate benchmark runs suffer; a development aid beside criterion.
 fn ratios<T, const N: usize, const M: usize>(model: &Model<T, N, M>, op: Op, rounds: usize)
 where
@@ -100,46 +178,35 @@ where
 {
     use std::time::Instant;
     let steps = (2_000_000 / (N * N * N + 50)).max(200);
-    let mut e = EstimSubject::new(model);
-    // The random models of the scaling series have no selector H.
-    let mut sel = EstimSelectorSubject::new(model);
-    let mut b = BaselineSubject::new(model);
-    let mut a = AdsSubject::new(model);
-    let time = |f: &mut dyn FnMut()| {
-        let t0 = Instant::now();
-        f();
-        t0.elapsed().as_secs_f64() * 1e9 / steps as f64
-    };
-    let (mut te, mut tb, mut ta, mut ts) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut subjects = [
+        timed(EstimJoseph::new(model), op),
+        timed(EstimUd::new(model), op),
+        timed(EstimSqrt::new(model), op),
+        timed(BaselineJoseph::new(model), op),
+        timed(BaselineUd::new(model), op),
+        timed(BaselineSqrt::new(model), op),
+        timed(BaselineRank2m::new(model), op),
+        timed(AdsSubject::new(model), op),
+    ];
     for _ in 0..rounds {
-        te.push(time(&mut || run(&mut e, steps, op)));
-        if let Some(sel) = sel.as_mut() {
-            ts.push(time(&mut || run(sel, steps, op)));
+        for s in subjects.iter_mut() {
+            let t0 = Instant::now();
+            (s.run)(steps);
+            s.ns.push(t0.elapsed().as_secs_f64() * 1e9 / steps as f64);
         }
-        tb.push(time(&mut || run(&mut b, steps, op)));
-        ta.push(time(&mut || run(&mut a, steps, op)));
     }
-    // NaN for a subject not timed (no selector H).
-    let median = |v: &mut Vec<f64>| {
+    let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        v[v.len() / 2]
     };
-    let mut re: Vec<f64> = te.iter().zip(&tb).map(|(e, b)| e / b).collect();
-    let mut ra: Vec<f64> = te.iter().zip(&ta).map(|(e, a)| e / a).collect();
-    let mut rs: Vec<f64> = ts.iter().zip(&tb).map(|(s, b)| s / b).collect();
-    let mut rsa: Vec<f64> = ts.iter().zip(&ta).map(|(s, a)| s / a).collect();
-    println!(
-        "estim {:.1} ns  estim-selector {:.1} ns  baseline {:.1} ns  adskalman {:.1} ns  \
-         estim/baseline {:.3}  estim/adskalman {:.3}  selector/baseline {:.3}  selector/adskalman {:.3}",
-        median(&mut te),
-        median(&mut ts),
-        median(&mut tb),
-        median(&mut ta),
-        median(&mut re),
-        median(&mut ra),
-        median(&mut rs),
-        median(&mut rsa)
-    );
+    let times = |name: &str| &subjects.iter().find(|s| s.name == name).expect(name).ns;
+    for s in &subjects {
+        println!("time {} {:.2}", s.name, median(s.ns.clone()));
+    }
+    for (num, den) in RATIOS {
+        let per_round = times(num).iter().zip(times(den)).map(|(a, b)| a / b);
+        println!("ratio {num}/{den} {:.4}", median(per_round.collect()));
+    }
 }
 
 /// The random model of the scaling series at (N, M), with the criterion bench's seed.
@@ -175,7 +242,9 @@ fn main() {
     if !(4..=5).contains(&args.len()) {
         eprintln!(
             "usage: instructions IMPL f64|f32 n3m1|n6m3|n15m6 STEPS [both|predict|update] \
-             (f64 also n9m3, n12m4, n24m8: the scaling series)"
+             (f64 also n9m3, n12m4, n24m8: the scaling series; IMPL one of {}), or \
+             instructions ratios f64|f32 CASE [both|predict|update]",
+            IMPLS.join(", ")
         );
         return;
     }

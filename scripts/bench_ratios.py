@@ -8,12 +8,19 @@ Run the benchmark, then this script:
     python3 scripts/bench_ratios.py --markdown # the same tables in Markdown
 
 It reads every `<id>/new/benchmark.json` + `estimates.json` under the criterion directory
-and prints, per case, the median time of each implementation and the ratios
-estim/baseline, estim/adskalman and estim/multicalc (below 1: estim is faster), the same
-for estim with its H declared a selector (`estim-selector`) against the baseline and
-adskalman, the
-scaling series with estim/baseline, and the whole-run throughput in samples per second.
-Ratios are what a noisy machine preserves: compare within one run.
+and prints, per case (op, scalar, model):
+
+- the median time of each implementation (IMPLS: estim in the three covariance forms,
+  dense and with H declared a selector, the textbook baselines in the same forms, the weak
+  rank-2m baseline, adskalman, multicalc);
+- the ratios of each estim form to its textbook baseline (joseph/b-joseph, ud/b-ud,
+  sqrt/b-sqrt), estim-joseph to adskalman and multicalc, and each selector subject to
+  its form's baseline (below 1: estim is faster);
+- "what robustness costs over the weak step": baseline-joseph, baseline-ud,
+  baseline-sqrt, estim-joseph, estim-ud and estim-sqrt each over baseline-rank2m;
+
+then the scaling series with estim-joseph/baseline-joseph, and the whole-run throughput in
+samples per second. Ratios are what a noisy machine preserves: compare within one run.
 
 Given several criterion directories (copies of `target/criterion` after separate runs),
 it prints per case the median over the runs of the medians, and the median over the
@@ -30,8 +37,20 @@ import statistics
 import sys
 from pathlib import Path
 
-IMPLS = ["estim", "estim-selector", "baseline", "adskalman", "multicalc"]
+sys.dont_write_bytecode = True  # no __pycache__ from importing instructions.py
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from instructions import IMPLS, RATIOS  # noqa: E402
+
 OPS = ["predict", "update", "predict+update"]
+# The ratios of the first ratio table (to the baselines and peers); the rank-2m ones
+# (denominator baseline-rank2m) make the second.
+PEER_RATIOS = [r for r in RATIOS if r[2] != "baseline-rank2m"] + [
+    ("joseph/multicalc", "estim-joseph", "multicalc"),
+    ("joseph-sel/b-joseph", "estim-joseph-selector", "baseline-joseph"),
+    ("ud-sel/b-ud", "estim-ud-selector", "baseline-ud"),
+    ("sqrt-sel/b-sqrt", "estim-sqrt-selector", "baseline-sqrt"),
+]
+RANK2M_RATIOS = [r for r in RATIOS if r[2] == "baseline-rank2m"]
 
 
 def criterion_dir(arg):
@@ -88,7 +107,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("dir", nargs="*", help="criterion output directories (one run each)")
     ap.add_argument("--markdown", action="store_true", help="print Markdown tables")
+    ap.add_argument("--op", default=",".join(OPS), help="comma-separated operations to show (default: all)")
     args = ap.parse_args()
+    args.op = args.op.split(",")
     roots = [criterion_dir(d) for d in args.dir] or [criterion_dir(None)]
     for root in roots:
         if not root.is_dir():
@@ -108,37 +129,41 @@ def main():
 
     # The per-case comparison.
     cases = sorted(
-        {(g, v) for (g, f, v) in data if g.startswith("kalman/")},
+        {(g, v) for (g, f, v) in data if g.startswith("kalman/") and g.split("/")[1] in args.op},
         key=lambda gv: (gv[0].split("/")[2], OPS.index(gv[0].split("/")[1]), size_key(gv[1])),
     )
-    rows = []
+    times, peers, rank2m = [], [], []
     for group, value in cases:
         _, op, ty = group.split("/")
         t = {i: median(group, i, value) for i in IMPLS}
+        if all(v is None for v in t.values()):
+            continue  # only other implementations' (stale) results
         n, m = size_key(value)
-        rows.append(
-            [op, ty, f"({n}, {m})"]
-            + [fmt_time(t[i]) for i in IMPLS]
-            + [fmt_ratio(f, g, group, value) for f, g in [("estim", "baseline"), ("estim", "adskalman"), ("estim", "multicalc"),
-                                                          ("estim-selector", "baseline"), ("estim-selector", "adskalman")]]
-        )
-    if rows:
-        table(
-            ["op", "type", "(n, m)"] + IMPLS
-            + ["estim/baseline", "estim/adskalman", "estim/multicalc", "selector/baseline", "selector/adskalman"],
-            rows,
-            args.markdown,
-        )
+        key = [op, ty, f"({n}, {m})"]
+        times.append(key + [fmt_time(t[i]) for i in IMPLS])
+        peers.append(key + [fmt_ratio(f, g, group, value) for _, f, g in PEER_RATIOS])
+        rank2m.append(key + [fmt_ratio(f, g, group, value) for _, f, g in RANK2M_RATIOS])
+    if times:
+        print("Median time per call (estim-FORM as FORM, baseline-X as b-X, -selector as -sel):\n")
+        short = [i.replace("estim-", "").replace("baseline-", "b-").replace("-selector", "-sel") for i in IMPLS]
+        table(["op", "type", "(n, m)"] + short, times, args.markdown)
+        print("estim's forms against their textbook baselines and the peers (b- = baseline-, sel = selector H):\n")
+        table(["op", "type", "(n, m)"] + [label for label, _, _ in PEER_RATIOS], peers, args.markdown)
+        print("What robustness costs over the weak step (÷ baseline-rank2m):\n")
+        table(["op", "type", "(n, m)"] + [label for label, _, _ in RANK2M_RATIOS], rank2m, args.markdown)
 
     # The scaling series.
     scaling = sorted({(g, v) for (g, f, v) in data if g.startswith("scaling/")}, key=lambda gv: (gv[0], size_key(gv[1])))
     rows = []
     for group, value in scaling:
-        e, b = median(group, "estim", value), median(group, "baseline", value)
+        e, b = median(group, "estim-joseph", value), median(group, "baseline-joseph", value)
+        if e is None and b is None:
+            continue
         n = int(value)
-        rows.append([group, f"({n}, {-(-n // 3)})", fmt_time(e), fmt_time(b), fmt_ratio("estim", "baseline", group, value)])
+        rows.append([group, f"({n}, {-(-n // 3)})", fmt_time(e), fmt_time(b),
+                     fmt_ratio("estim-joseph", "baseline-joseph", group, value)])
     if rows:
-        table(["series", "(n, m)", "estim", "baseline", "estim/baseline"], rows, args.markdown)
+        table(["series", "(n, m)", "estim-joseph", "baseline-joseph", "joseph/b-joseph"], rows, args.markdown)
 
     # The whole run.
     rows = []

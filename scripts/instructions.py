@@ -2,14 +2,21 @@
 """Instructions per predict+update step, counted by callgrind (issue 6).
 
     cargo bench --bench instructions --no-run
-    python3 scripts/instructions.py [--impl estim,baseline,adskalman] [--case f64/n3m1,...]
+    python3 scripts/instructions.py [--impl estim-joseph,baseline-joseph,...] [--case f64/n3m1,...]
                                     [--op both|predict|update]
 
 Runs the `instructions` bench binary under `valgrind --tool=callgrind` for a short and a
 long run of each case and prints the difference divided by the extra steps: the
-instructions of one step, setup excluded. Instruction counts are repeatable on a noisy
-machine; they are not times (a division or a cache miss costs more than an add), so the
-criterion ratios stay the measure of speed and these say where the instructions go.
+instructions of one step, setup excluded, then the ratios of RATIOS among the
+implementations counted (each estim form over its textbook baseline, estim-joseph over
+adskalman, every robust form over the weak rank-2m step). Instruction counts are
+repeatable on a noisy machine; they are not times (a division or a cache miss costs more
+than an add), so the criterion ratios stay the measure of speed and these say where the
+instructions go.
+
+Implementations (the criterion subjects): estim-joseph, estim-ud, estim-sqrt (each also
+with -selector), baseline-joseph, baseline-ud, baseline-sqrt, baseline-rank2m, adskalman,
+multicalc.
 """
 
 import argparse
@@ -21,9 +28,29 @@ import sys
 import tempfile
 from pathlib import Path
 
-IMPLS = ["estim", "baseline", "adskalman", "multicalc"]
+IMPLS = ["estim-joseph", "estim-joseph-selector", "estim-ud", "estim-ud-selector", "estim-sqrt",
+         "estim-sqrt-selector", "baseline-joseph", "baseline-ud", "baseline-sqrt", "baseline-rank2m",
+         "adskalman", "multicalc"]
+# The default set: the subjects of the interleaved timer.
+DEFAULT_IMPLS = ["estim-joseph", "estim-ud", "estim-sqrt", "baseline-joseph", "baseline-ud", "baseline-sqrt",
+                 "baseline-rank2m", "adskalman"]
 CASES = [f"{t}/{c}" for t in ("f64", "f32") for c in ("n3m1", "n6m3", "n15m6")]
 SHORT, LONG = 1000, 3000
+
+# (column label, numerator, denominator), shared by bench_ratios.py and interleaved.py (the
+# `instructions ratios` mode prints the same ratios, named NUM/DEN).
+RATIOS = [
+    ("joseph/b-joseph", "estim-joseph", "baseline-joseph"),
+    ("ud/b-ud", "estim-ud", "baseline-ud"),
+    ("sqrt/b-sqrt", "estim-sqrt", "baseline-sqrt"),
+    ("joseph/adskalman", "estim-joseph", "adskalman"),
+    ("b-joseph/rank2m", "baseline-joseph", "baseline-rank2m"),
+    ("b-ud/rank2m", "baseline-ud", "baseline-rank2m"),
+    ("b-sqrt/rank2m", "baseline-sqrt", "baseline-rank2m"),
+    ("joseph/rank2m", "estim-joseph", "baseline-rank2m"),
+    ("ud/rank2m", "estim-ud", "baseline-rank2m"),
+    ("sqrt/rank2m", "estim-sqrt", "baseline-rank2m"),
+]
 
 
 def binary():
@@ -48,25 +75,27 @@ def count(exe, imp, ty, shape, steps, op):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--impl", default="estim,baseline,adskalman")
+    ap.add_argument("--impl", default=",".join(DEFAULT_IMPLS), help="comma-separated, of: " + ", ".join(IMPLS))
     ap.add_argument("--case", default=",".join(CASES))
     ap.add_argument("--op", default="both", choices=["both", "predict", "update"],
                     help="predict+update (default), or one call alone")
     args = ap.parse_args()
     exe = binary()
     imps = args.impl.split(",")
-    print(f"{'case':<12}" + "".join(f"{i:>16}" for i in imps) + "   estim/baseline  estim/adskalman")
+    for imp in imps:
+        if imp not in IMPLS:
+            sys.exit(f"unknown implementation {imp}: one of {', '.join(IMPLS)}")
+    ratios = [(label, f, g) for label, f, g in RATIOS if f in imps and g in imps]
+    widths = [max(16, len(i) + 2) for i in imps] + [max(10, len(label) + 2) for label, _, _ in ratios]
+    names = imps + [label for label, _, _ in ratios]
+    print(f"{'case':<12}" + "".join(f"{n:>{w}}" for n, w in zip(names, widths)))
     for case in args.case.split(","):
         ty, shape = case.split("/")
         per = {}
         for imp in imps:
             per[imp] = (count(exe, imp, ty, shape, LONG, args.op) - count(exe, imp, ty, shape, SHORT, args.op)) / (LONG - SHORT)
-        line = f"{case:<12}" + "".join(f"{per[i]:>16.1f}" for i in imps)
-        if "estim" in per and "baseline" in per:
-            line += f"   {per['estim'] / per['baseline']:>14.3f}"
-        if "estim" in per and "adskalman" in per:
-            line += f"  {per['estim'] / per['adskalman']:>15.3f}"
-        print(line, flush=True)
+        cells = [f"{per[i]:.1f}" for i in imps] + [f"{per[f] / per[g]:.3f}" for _, f, g in ratios]
+        print(f"{case:<12}" + "".join(f"{c:>{w}}" for c, w in zip(cells, widths)), flush=True)
 
 
 if __name__ == "__main__":

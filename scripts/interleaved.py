@@ -5,12 +5,16 @@ of each run's median ratios, and their range.
 
     cargo bench --bench instructions --no-run
     python3 scripts/interleaved.py [--runs 15] [--case f64/n3m1,...] [--op both|predict|update]
+                                   [--markdown]
 
 Cases: f64|f32 × n3m1, n6m3, n15m6, and f64/n9m3, f64/n12m4, f64/n24m8 (the random models
-of the scaling series, which have no selector subject).
+of the scaling series).
 
-One run of `instructions ratios TYPE CASE` alternates estim, estim-selector, the
-hand-written baseline and adskalman for 41 rounds and prints the medians; interleaving
+One run of `instructions ratios TYPE CASE` alternates estim-joseph, estim-ud, estim-sqrt,
+the textbook baselines baseline-joseph, baseline-ud, baseline-sqrt, the weak
+baseline-rank2m and adskalman for 41 rounds and prints the median time of each and the
+median over rounds of each round's ratios (RATIOS of instructions.py: each estim form over
+its baseline, estim-joseph over adskalman, every robust form over rank-2m); interleaving
 cancels the machine's slow drifts. Separate processes differ more than rounds do (memory
 placement changes with address-space randomization, and with it how loads meet earlier
 stores), so a difference between two builds is only believable when it exceeds the
@@ -20,20 +24,44 @@ median time per step.
 
 import argparse
 import os
-import re
 import statistics
 import subprocess
 import sys
 
+sys.dont_write_bytecode = True  # no __pycache__ from importing instructions.py
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from instructions import CASES, binary  # noqa: E402
+from instructions import CASES, DEFAULT_IMPLS, RATIOS, binary  # noqa: E402
 
-FIELDS = ["estim/baseline", "estim/adskalman", "selector/baseline", "selector/adskalman"]
-TIMES = ["estim", "estim-selector", "baseline", "adskalman"]
+TIMES = DEFAULT_IMPLS
 
 
 def fmt_ns(ns):
     return f"{ns:.1f} ns" if ns < 1e3 else f"{ns / 1e3:.2f} µs"
+
+
+def parse(out):
+    """({name: ns}, {"num/den": ratio}) from one run's output."""
+    times, ratios = {}, {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == "time":
+            times[parts[1]] = float(parts[2])
+        elif len(parts) == 3 and parts[0] == "ratio":
+            ratios[parts[1]] = float(parts[2])
+    return times, ratios
+
+
+def table(header, rows, markdown):
+    if markdown:
+        lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+    else:
+        widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
+        lines = ["  ".join(h.rjust(w) if i else h.ljust(w) for i, (h, w) in enumerate(zip(header, widths)))]
+        lines.append("  ".join("-" * w for w in widths))
+        lines += ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
+    print("\n".join(lines))
+    print(flush=True)
 
 
 def main():
@@ -41,28 +69,37 @@ def main():
     ap.add_argument("--runs", type=int, default=15)
     ap.add_argument("--case", default=",".join(CASES))
     ap.add_argument("--op", default="both", choices=["both", "predict", "update"])
+    ap.add_argument("--markdown", action="store_true", help="print Markdown tables")
     args = ap.parse_args()
     exe = binary()
-    print(f"{'case':<12}" + "".join(f"{f:>26}" for f in FIELDS) + "".join(f"{t:>16}" for t in TIMES))
+    time_rows, ratio_rows = [], []
     for case in args.case.split(","):
         ty, shape = case.split("/")
-        got = {f: [] for f in FIELDS}
         ns = {t: [] for t in TIMES}
+        got = {label: [] for label, _, _ in RATIOS}
         for _ in range(args.runs):
             out = subprocess.run([exe, "ratios", ty, shape, args.op], check=True,
                                  capture_output=True, text=True).stdout
-            for f in FIELDS:
-                hit = re.search(re.escape(f) + r" ([0-9.]+)", out)
-                if hit:  # the scaling models have no selector subject
-                    got[f].append(float(hit.group(1)))
+            times, ratios = parse(out)
             for t in TIMES:
-                hit = re.search(r"(?:^|  )" + re.escape(t) + r" ([0-9.]+) ns", out)
-                if hit and hit.group(1) != "NaN":
-                    ns[t].append(float(hit.group(1)))
-        cells = "".join(f"{statistics.median(v):>10.3f} [{min(v):.3f}-{max(v):.3f}]" if v else f"{'—':>26}"
-                        for v in got.values())
-        times = "".join(f"{fmt_ns(statistics.median(v)):>16}" if v else f"{'—':>16}" for v in ns.values())
-        print(f"{case:<12}{cells}{times}")
+                if t in times:
+                    ns[t].append(times[t])
+            for label, f, g in RATIOS:
+                if f"{f}/{g}" in ratios:
+                    got[label].append(ratios[f"{f}/{g}"])
+        time_rows.append([case] + [fmt_ns(statistics.median(v)) if v else "—" for v in ns.values()])
+        ratio_rows.append([case] + [f"{statistics.median(v):.3f} [{min(v):.3f}-{max(v):.3f}]" if v else "—"
+                                    for v in got.values()])
+        if not args.markdown:
+            print(f"{case}: {args.runs} runs", file=sys.stderr, flush=True)
+    print(f"Median time per step over {args.runs} processes ({args.op}):\n")
+    table(["case"] + TIMES, time_rows, args.markdown)
+    print("Ratios, median [min-max] over processes of each process's median over rounds:\n")
+    ratio_labels = [label for label, _, _ in RATIOS]
+    # Two tables: the forms against their baselines and adskalman, then against rank-2m.
+    split = 4
+    table(["case"] + ratio_labels[:split], [r[: split + 1] for r in ratio_rows], args.markdown)
+    table(["case"] + ratio_labels[split:], [[r[0]] + r[split + 1:] for r in ratio_rows], args.markdown)
 
 
 if __name__ == "__main__":

@@ -591,11 +591,13 @@ fn selector_measurement_equals_the_dense_update() {
             let scale = 1.0 + b.covariance().abs().max() + b.state().abs().max();
             assert!(
                 (a.state() - b.state()).abs().max() <= 1e-15 * scale,
-                "x at {k}"
+                "x at {k}: {:e}",
+                (a.state() - b.state()).abs().max() / scale
             );
             assert!(
                 (a.covariance() - b.covariance()).abs().max() <= 1e-15 * scale,
-                "P at {k}"
+                "P at {k}: {:e}",
+                (a.covariance() - b.covariance()).abs().max() / scale
             );
             assert_eq!(a.covariance(), a.covariance().transpose());
             assert!(

@@ -38,7 +38,6 @@ use criterion::{BenchmarkGroup, BenchmarkId, Criterion};
 use estim::nalgebra::{Const, DimMin, SMatrix, SVector};
 use estim::prelude::*;
 use std::hint::black_box;
-use std::marker::PhantomData;
 
 /// One filter under test, owning its model, its state and its measurement stream.
 pub(crate) trait Subject<T, const M: usize> {

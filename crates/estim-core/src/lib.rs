@@ -2,7 +2,8 @@
 //!
 //! The `no_std` core of [estim](https://docs.rs/estim): compile-time dimensioned model
 //! traits, the validated Gaussian [`Estimate`], the [`Error`] type, the small dense linear
-//! algebra the filters need, and the linear [`KalmanFilter`] of SPEC.md §3.
+//! algebra the filters need, and the [`KalmanFilter`] of SPEC.md §3 in the three
+//! covariance forms of §6 ([`Joseph`], the default; [`Ud`]; [`SquareRoot`]).
 //!
 //! Dimensions are const generics over nalgebra's [`SMatrix`](nalgebra::SMatrix) and
 //! [`SVector`](nalgebra::SVector): a measurement of the wrong size, or a transition matrix
@@ -28,7 +29,18 @@
 //! ## Failure is a value
 //!
 //! Every fallible operation returns [`Result`] with [`Error`]. A failed predict or update
-//! leaves the filter bit-for-bit as it was.
+//! leaves the filter bit-for-bit as it was; one that succeeds leaves a positive-definite
+//! covariance, at any conditioning, in f32 too ([`covariance`](crate::CovarianceForm)
+//! forms, SPEC.md §6).
+//!
+//! ## Reading the update path
+//!
+//! [`KalmanFilter::update`] (kalman.rs) prepares the measurement once — residual, $H$ and
+//! $R$ lent or computed, every input checked — and hands it to the form's
+//! [`CovarianceFactor`] (covariance/joseph.rs, ud.rs, sqrt.rs), which computes the new state
+//! and factor and ends in one place: accept (commit) or refuse (nothing written).
+//! [`reference`](mod@reference) is the same filter written as the textbook writes it; the property tests
+//! hold every form to it. The product kernel and the factorizations live in [`linalg`].
 #![no_std]
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]

@@ -181,24 +181,29 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
         }
         // B = A P⁻ in full, then the lower triangle of B Aᵀ + (K R) Kᵀ.
         let mut b = SMatrix::<T, N, N>::zeros();
-        product_columns::<T, N, N, N>(&a, |l, j| p[(l, j)], false, |i, j, v| b[(i, j)] = v);
+        let mut next = SMatrix::<T, N, N>::zeros();
+        match selected {
+            Some(states) => selector_products(&a, p, states, &mut b, &mut next),
+            None => {
+                product_columns::<T, N, N, N>(&a, |l, j| p[(l, j)], false, |i, j, v| b[(i, j)] = v);
+                product_columns::<T, N, N, N>(
+                    &b,
+                    |l, j| a[(j, l)],
+                    true,
+                    |i, j, v| {
+                        if i >= j {
+                            next[(i, j)] = v;
+                        }
+                    },
+                );
+            }
+        }
         let mut kr = SMatrix::<T, N, M>::zeros();
         product_columns::<T, N, M, M>(
             &k,
             |l, j| r[(l.max(j), l.min(j))],
             false,
             |i, j, v| kr[(i, j)] = v,
-        );
-        let mut next = SMatrix::<T, N, N>::zeros();
-        product_columns::<T, N, N, N>(
-            &b,
-            |l, j| a[(j, l)],
-            true,
-            |i, j, v| {
-                if i >= j {
-                    next[(i, j)] = v;
-                }
-            },
         );
         let check = product_columns_checked::<T, N, M, N>(
             &kr,
@@ -221,6 +226,74 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
             covariance: s,
             nis,
         })
+    }
+}
+
+/// $B = A P$ and the lower triangle of $B A^\mathsf{T}$ for the $A = I - KH$ of a selector
+/// $H$: row $i$ of $A$ is zero but in the selected columns and column $i$, so each sum runs
+/// over those only — the same products as the dense ones less the exact zeros, $A_{ii}$
+/// ($= 1 - K_{il}$ for a selected state, formed before it multiplies) included.
+#[inline(always)]
+fn selector_products<T: Real, const N: usize, const M: usize>(
+    a: &SMatrix<T, N, N>,
+    p: &SMatrix<T, N, N>,
+    states: &[usize; M],
+    b: &mut SMatrix<T, N, N>,
+    next: &mut SMatrix<T, N, N>,
+) {
+    // The distinct selected states in increasing order, and which states they are: each
+    // sum below then adds its non-zero products in the order of the dense kernel's (which
+    // adds the zeros too, exactly), so the two agree to the last bit.
+    let mut selected = [false; N];
+    for &c in states {
+        selected[c.min(N - 1)] = true;
+    }
+    let mut columns = [0usize; M];
+    let mut count = 0;
+    for (c, &on) in selected.iter().enumerate() {
+        if on && count < M {
+            columns[count] = c;
+            count += 1;
+        }
+    }
+    let columns = &columns[..count];
+    // Σ_k f(k) over the selected k and k = `own`, in increasing k, where f(own) = `diagonal`
+    // when `own` is not selected.
+    #[inline(always)]
+    fn sum<T: Real>(
+        own_selected: bool,
+        own: usize,
+        columns: &[usize],
+        diagonal: T,
+        f: impl Fn(usize) -> T,
+    ) -> T {
+        let mut v = T::zero();
+        let mut pending = !own_selected;
+        for &c in columns {
+            if pending && own < c {
+                v += diagonal;
+                pending = false;
+            }
+            v += f(c);
+        }
+        if pending {
+            v += diagonal;
+        }
+        v
+    }
+    for j in 0..N {
+        for i in 0..N {
+            b[(i, j)] = sum(selected[i], i, columns, p[(i, j)], |c| {
+                a[(i, c)] * p[(c, j)]
+            });
+        }
+    }
+    for j in 0..N {
+        for i in j..N {
+            next[(i, j)] = sum(selected[j], j, columns, b[(i, j)], |c| {
+                b[(i, c)] * a[(j, c)]
+            });
+        }
     }
 }
 
