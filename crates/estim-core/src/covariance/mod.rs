@@ -285,7 +285,9 @@ impl<T: Real, const N: usize> NoiseFactor<T, N> {
     /// [`Error::NotPositiveDefinite`] for [`Quantity::ProcessNoise`] if $Q_d$ is indefinite.
     #[inline]
     pub(crate) fn of(&mut self, q: &SMatrix<T, N, N>) -> Result<&PsdFactor<T, N>, Error> {
-        if !(self.valid && self.q == *q) {
+        // Slices compare in a vectorized loop; nalgebra's matrix `==` goes entry by entry
+        // through its iterators (measured 6 300 instructions at n = 15, this 10× fewer).
+        if !(self.valid && self.q.as_slice() == q.as_slice()) {
             self.factor = psd_factor(q, Quantity::ProcessNoise)?;
             self.q = *q;
             self.valid = true;
