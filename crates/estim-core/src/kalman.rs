@@ -316,8 +316,8 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         tail: usize,
         end: T,
     ) -> Result<(), Error> {
+        // Q_d is checked by the form, once per distinct Q_d (with its factorization).
         ensure_finite(phi, Quantity::TransitionMatrix)?;
-        ensure_noise_covariance(q, Quantity::ProcessNoise)?;
         self.factor.predict(state, phi, q, tail)?;
         self.state = *state;
         self.time = end;

@@ -2,8 +2,8 @@
 
 use super::{CovarianceFactor, NoiseFactor, sealed};
 use crate::linalg::{
-    Ldlt, ensure_positive_definite, entry_sum, first_non_finite, is_finite, mirror_lower,
-    product_columns, product_columns_checked, product_columns_within, skips_row_blocks,
+    Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
+    product_columns_checked, product_columns_within, skips_row_blocks,
 };
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
@@ -338,7 +338,10 @@ fn accept<T: Real, const N: usize>(
         return Err(Error::NonFiniteResult { quantity });
     }
     mirror_lower(&mut next);
-    ensure_positive_definite(&next, Quantity::Covariance)?;
+    // The same test as every other covariance's (`Estimate::new`): a right-looking variant
+    // measured 20 % fewer instructions but rounds differently, and would accept matrices at
+    // the margin that `Ldlt::new` refuses.
+    Ldlt::new(&next, Quantity::Covariance)?;
     *p = next;
     Ok(())
 }

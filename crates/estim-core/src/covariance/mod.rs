@@ -20,7 +20,7 @@
 //! $z'$ are processed one by one with variances $D_R$ (SPEC.md §6). $Q_d$ is factored
 //! $Q_d = G_q D_q G_q^\mathsf{T}$ once per distinct $Q_d$ (the factor is cached).
 
-use crate::linalg::{PsdFactor, Udu, psd_factor, solve_unit_upper, udu};
+use crate::linalg::{PsdFactor, Udu, ensure_noise_covariance, psd_factor, solve_unit_upper, udu};
 use crate::{Error, Innovation, Quantity, Real};
 use core::fmt::Debug;
 use core::hash::Hash;
@@ -160,7 +160,8 @@ impl core::str::FromStr for FormKind {
 ///
 /// The step methods are the forms' internals, called by
 /// [`KalmanFilter`](crate::KalmanFilter) after it has checked every input (finite $\Phi$,
-/// $H$ and measurement; $Q_d$ and $R$ finite, symmetric, with a non-negative diagonal). On
+/// $H$ and measurement; $R$ finite, symmetric, with a non-negative diagonal); each form's
+/// predict checks $Q_d$ the same way, and factors it, once per distinct $Q_d$. On
 /// `Err` they leave `self` and the state unchanged; on `Ok` the stored factor is a valid
 /// covariance.
 pub trait CovarianceFactor<T: Real, const N: usize>:
@@ -281,13 +282,19 @@ impl<T: Real, const N: usize> NoiseFactor<T, N> {
     /// is the matrix last factored (compared
     /// entry by entry: $O(n^2)$ against the $O(n^3)$ factorization).
     ///
+    /// A `q` not seen last is checked first ([`ensure_noise_covariance`]: finite,
+    /// symmetric, a non-negative diagonal), so the check too is made once per distinct
+    /// $Q_d$.
+    ///
     /// # Errors
-    /// [`Error::NotPositiveDefinite`] for [`Quantity::ProcessNoise`] if $Q_d$ is indefinite.
+    /// [`Error::NonFinite`], [`Error::NotSymmetric`] or [`Error::NegativeDiagonal`] for
+    /// [`Quantity::ProcessNoise`]; [`Error::NotPositiveDefinite`] if $Q_d$ is indefinite.
     #[inline]
     pub(crate) fn of(&mut self, q: &SMatrix<T, N, N>) -> Result<&PsdFactor<T, N>, Error> {
         // Slices compare in a vectorized loop; nalgebra's matrix `==` goes entry by entry
         // through its iterators (measured 6 300 instructions at n = 15, this 10× fewer).
         if !(self.valid && self.q.as_slice() == q.as_slice()) {
+            ensure_noise_covariance(q, Quantity::ProcessNoise)?;
             self.factor = psd_factor(q, Quantity::ProcessNoise)?;
             self.q = *q;
             self.valid = true;

@@ -210,45 +210,6 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
     }
 }
 
-/// Proves the symmetric matrix `a` positive definite (its lower triangle is read) by the
-/// pivots of its $LDL^\mathsf{T}$ factorization, with the acceptance rule of
-/// [`Ldlt::new`]: every pivot above $\varepsilon\\,a_{jj}$, finite, with a finite
-/// reciprocal. The factor itself is not kept: the outer-product (right-looking) form updates
-/// the trailing columns by contiguous column operations on slices (no bounds checks),
-/// measured 20 % fewer instructions than [`Ldlt::new`] at n = 15 (the check that ends every
-/// Joseph step).
-///
-/// # Errors
-/// [`Error::NotPositiveDefinite`] for `quantity`, naming the first failing pivot.
-#[inline]
-pub fn ensure_positive_definite<T: Real, const N: usize>(
-    a: &SMatrix<T, N, N>,
-    quantity: Quantity,
-) -> Result<(), Error> {
-    let eps = T::default_epsilon();
-    let mut w = *a;
-    // Column-major: column c is w[c N .. (c + 1) N]. Splitting the storage between columns
-    // j and c lends both at once, and zipped slices need no bounds checks.
-    let cols = w.as_mut_slice();
-    for j in 0..N {
-        let (head, tail) = cols.split_at_mut((j + 1) * N);
-        let col_j = &head[j * N..(j + 1) * N];
-        let d = col_j[j];
-        let inv = T::one() / d;
-        if !(d > eps * a[(j, j)] && d < T::lit(f64::INFINITY) && super::is_finite(inv)) {
-            return Err(Ldlt::<T, N>::refusal(quantity, j, d));
-        }
-        for (offset, col_c) in tail.chunks_exact_mut(N).enumerate() {
-            let c = j + 1 + offset;
-            let f = col_j[c] * inv;
-            for (x, v) in col_c[c..].iter_mut().zip(&col_j[c..]) {
-                *x -= f * *v;
-            }
-        }
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -291,41 +252,6 @@ mod tests {
         let inf32 = nalgebra::Matrix1::new(f32::INFINITY);
         assert!(Ldlt::new(&inf32, Quantity::Covariance).is_err());
         assert!(Ldlt::new(&nalgebra::Matrix1::new(f32::MAX), Quantity::Covariance).is_ok());
-    }
-
-    #[test]
-    fn the_positive_definiteness_check_agrees_with_the_factorization() {
-        let cases = [
-            Matrix3::<f64>::new(4.0, 2.0, 0.6, 2.0, 5.0, 1.0, 0.6, 1.0, 3.0),
-            Matrix3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-            Matrix3::new(1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-            Matrix3::new(1.0, 0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0, 1.0),
-            Matrix3::new(1.0, 0.0, 0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0, 1.0),
-            Matrix3::identity() * 1e-310,
-            Matrix3::new(
-                1.0,
-                0.999_999_999,
-                0.0,
-                0.999_999_999,
-                1.0,
-                0.0,
-                0.0,
-                0.0,
-                1.0,
-            ),
-        ];
-        let pivot = |r: Result<(), Error>| match r {
-            Ok(()) => None,
-            Err(Error::NotPositiveDefinite { pivot, .. }) => Some(pivot),
-            Err(e) => panic!("{e}"),
-        };
-        for a in cases {
-            assert_eq!(
-                pivot(ensure_positive_definite(&a, Quantity::Covariance)),
-                pivot(Ldlt::new(&a, Quantity::Covariance).map(|_| ())),
-                "{a}"
-            );
-        }
     }
 
     #[test]

@@ -16,7 +16,7 @@ pub(crate) use factor::{PsdFactor, Udu, ldl, psd_factor, solve_unit_upper, udu};
 pub(crate) use kernel::{
     product_columns, product_columns_checked, product_columns_within, skips_row_blocks,
 };
-pub use ldlt::{Ldlt, ensure_positive_definite};
+pub use ldlt::Ldlt;
 
 /// Returns the first non-finite entry of `a` as `(row, col)`, or `None` if all are finite.
 #[inline]
