@@ -20,7 +20,10 @@
 //! $z'$ are processed one by one with variances $D_R$ (SPEC.md §6). $Q_d$ is factored
 //! $Q_d = G_q D_q G_q^\mathsf{T}$ once per distinct $Q_d$ (the factor is cached).
 
-use crate::linalg::{PsdFactor, Udu, ensure_noise_covariance, psd_factor, solve_unit_upper, udu};
+use crate::linalg::{
+    PsdFactor, Udu, ensure_noise_covariance, entry_sum, first_non_finite, is_finite, psd_factor,
+    solve_unit_upper, udu,
+};
 use crate::{Error, Innovation, Quantity, Real};
 use core::fmt::Debug;
 use core::hash::Hash;
@@ -252,6 +255,115 @@ pub(crate) fn decorrelate<T: Real, const N: usize, const M: usize>(
         residual: nu,
         selected: None,
     })
+}
+
+impl<T: Real, const N: usize, const M: usize> Scalars<T, N, M> {
+    /// $f = L^\mathsf{T} h_c^\mathsf{T}$ for the lower-triangular factor `lower` of either
+    /// factored form ($f_k = \sum_{i \ge k} L_{ik} h_{ci}$; row $s$ of $L$ for a selector of
+    /// state $s$).
+    #[inline(always)]
+    pub(crate) fn projected(&self, lower: &SMatrix<T, N, N>, c: usize) -> SVector<T, N> {
+        match &self.selected {
+            Some(states) => {
+                let row = states[c].min(N - 1);
+                SVector::from_fn(|k, _| lower[(row, k)])
+            }
+            None => SVector::from_fn(|k, _| {
+                let mut v = T::zero();
+                for i in k..N {
+                    v += lower[(i, k)] * self.h[(c, i)];
+                }
+                v
+            }),
+        }
+    }
+
+    /// Component `c` against the state updated so far by `dx`: its residual
+    /// $\nu'_c - h'_c\,\delta x$ and variance $r_c$, after checking that its innovation
+    /// variance $r_c + f \cdot v$ ($= h P h^\mathsf{T} + r_c$) is positive and finite and that
+    /// $r_c > 0$ (a noiseless component would leave $P^+$ singular).
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] for [`Quantity::InnovationCovariance`] or
+    /// [`Quantity::Covariance`]; [`Error::NonFiniteResult`] for an overflow.
+    #[inline(always)]
+    pub(crate) fn component(
+        &self,
+        c: usize,
+        dx: &SVector<T, N>,
+        f: &SVector<T, N>,
+        v: &SVector<T, N>,
+    ) -> Result<(T, T), Error> {
+        let mut nu = self.residual[c];
+        for i in 0..N {
+            nu -= self.h[(c, i)] * dx[i];
+        }
+        let r = self.variances[c];
+        let total = r + f.dot(v);
+        if !usable_pivot(total) {
+            return Err(innovation_refusal(c, total));
+        }
+        if r <= T::zero() {
+            return Err(not_positive_definite(0, T::zero()));
+        }
+        Ok((nu, r))
+    }
+}
+
+/// The one end of every factored step: the guard (the new `state`, the NIS — −0 for a
+/// predict — and the new factor finite), then its `pivots` ($D$, or the diagonal of $S$)
+/// positive, finite and normal. `Ok` means the new factor may be stored.
+///
+/// # Errors
+/// [`Error::NonFiniteResult`] naming the NIS, the state or the covariance;
+/// [`Error::NotPositiveDefinite`] for [`Quantity::Covariance`] naming the pivot.
+#[inline(always)]
+pub(crate) fn check_factored<T: Real, const N: usize>(
+    factor: &SMatrix<T, N, N>,
+    pivots: &SVector<T, N>,
+    state: &SVector<T, N>,
+    nis: T,
+) -> Result<(), Error> {
+    if !is_finite(entry_sum(factor) + entry_sum(pivots) + entry_sum(state) + nis) {
+        let quantity = if !nis.is_finite() {
+            Quantity::NormalizedInnovation
+        } else if first_non_finite(state).is_some() {
+            Quantity::State
+        } else {
+            Quantity::Covariance
+        };
+        if quantity != Quantity::Covariance
+            || first_non_finite(factor).is_some()
+            || first_non_finite(pivots).is_some()
+        {
+            return Err(Error::NonFiniteResult { quantity });
+        }
+    }
+    for j in 0..N {
+        if !usable_pivot(pivots[j]) {
+            return Err(not_positive_definite(j, pivots[j]));
+        }
+    }
+    Ok(())
+}
+
+/// A scalar innovation variance $\alpha = h P h^\mathsf{T} + r$ that is not positive and
+/// finite.
+#[cold]
+#[inline(never)]
+#[allow(clippy::eq_op)] // value ≠ value is NaN
+fn innovation_refusal<T: Real>(component: usize, value: T) -> Error {
+    if value.is_finite() || value != value {
+        Error::NotPositiveDefinite {
+            quantity: Quantity::InnovationCovariance,
+            pivot: component,
+            value: value.to_f64(),
+        }
+    } else {
+        Error::NonFiniteResult {
+            quantity: Quantity::InnovationCovariance,
+        }
+    }
 }
 
 /// The factor $Q_d = G_q D_q G_q^\mathsf{T}$ of the last $Q_d$ a factored form's predict

@@ -1,11 +1,10 @@
 //! The square-root form: $P = S S^\mathsf{T}$, $S$ lower triangular (SPEC.md §6).
 
-use super::ud::innovation_refusal;
 use super::{
-    CovarianceFactor, NoiseFactor, decorrelate, narrow, not_positive_definite, sealed,
-    usable_pivot, widen,
+    CovarianceFactor, NoiseFactor, check_factored, decorrelate, narrow, not_positive_definite,
+    sealed, usable_pivot, widen,
 };
-use crate::linalg::{Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower};
+use crate::linalg::{Ldlt, mirror_lower};
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
 
@@ -129,7 +128,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         )
         .map_err(|(i, sigma)| refusal(i, sigma))?;
         let r = narrow::<T, N, N>(&s);
-        finish(self, r, state, -T::zero())
+        check_factored(&r, &r.diagonal(), state, -T::zero())?;
+        self.s = r;
+        Ok(())
     }
 
     /// Per decorrelated component $(h, r, \nu)$, the array
@@ -156,33 +157,8 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         let mut dx = SVector::<T, N>::zeros();
         let mut nis = -T::zero();
         for c in 0..M {
-            // f = Sᵀ hᵀ (a row of S for a selector).
-            let f = match &scalars.selected {
-                Some(states) => {
-                    let row = states[c].min(N - 1);
-                    SVector::<T, N>::from_fn(|k, _| s[(row, k)])
-                }
-                None => SVector::<T, N>::from_fn(|k, _| {
-                    let mut v = T::zero();
-                    for i in k..N {
-                        v += s[(i, k)] * scalars.h[(c, i)];
-                    }
-                    v
-                }),
-            };
-            let mut nu = scalars.residual[c];
-            for i in 0..N {
-                nu -= scalars.h[(c, i)] * dx[i];
-            }
-            let r0 = scalars.variances[c];
-            let total = r0 + f.dot(&f);
-            if !usable_pivot(total) {
-                return Err(innovation_refusal(c, total));
-            }
-            if r0 <= T::zero() {
-                // A noiseless component: P⁺ is singular in its direction.
-                return Err(not_positive_definite(0, T::zero()));
-            }
+            let f = scalars.projected(&s, c);
+            let (nu, r0) = scalars.component(c, &dx, &f, &f)?;
             let mut a = r0.sqrt();
             let mut kbar = SVector::<T, N>::zeros();
             for j in (0..N).rev() {
@@ -206,7 +182,8 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
             nis += e * e;
         }
         let x_new = *x + dx;
-        finish(self, s, &x_new, nis)?;
+        check_factored(&s, &s.diagonal(), &x_new, nis)?;
+        self.s = s;
         *x = x_new;
         Ok(Innovation {
             residual: *residual,
@@ -214,41 +191,6 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
             nis,
         })
     }
-}
-
-/// The one end of every square-root step: the guard (the new state, the NIS, $S$ finite),
-/// then the diagonal of $S$ (positive, finite, normal); on success $S$ is stored.
-#[inline(always)]
-fn finish<T: Real, const N: usize>(
-    factor: &mut CholeskyFactor<T, N>,
-    s: SMatrix<T, N, N>,
-    state: &SVector<T, N>,
-    nis: T,
-) -> Result<(), Error> {
-    if !is_finite(entry_sum(&s) + entry_sum(state) + nis) {
-        if !nis.is_finite() {
-            return Err(Error::NonFiniteResult {
-                quantity: Quantity::NormalizedInnovation,
-            });
-        }
-        if first_non_finite(state).is_some() {
-            return Err(Error::NonFiniteResult {
-                quantity: Quantity::State,
-            });
-        }
-        if first_non_finite(&s).is_some() {
-            return Err(Error::NonFiniteResult {
-                quantity: Quantity::Covariance,
-            });
-        }
-    }
-    for j in 0..N {
-        if !usable_pivot(s[(j, j)]) {
-            return Err(not_positive_definite(j, s[(j, j)]));
-        }
-    }
-    factor.s = s;
-    Ok(())
 }
 
 /// The Householder triangularization of the time update in `f64` (see

@@ -2,10 +2,10 @@
 //! order (SPEC.md §6; Bierman 1977, ch. V–VI).
 
 use super::{
-    CovarianceFactor, NoiseFactor, decorrelate, narrow, not_positive_definite, sealed,
-    usable_pivot, widen,
+    CovarianceFactor, NoiseFactor, check_factored, decorrelate, narrow, not_positive_definite,
+    sealed, usable_pivot, widen,
 };
-use crate::linalg::{Udu, entry_sum, first_non_finite, is_finite, ldl, mirror_lower};
+use crate::linalg::{Udu, ldl, mirror_lower};
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
 
@@ -143,7 +143,10 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         )
         .map_err(|(j, dj)| refusal(j, dj))?;
         let (l, d) = (narrow::<T, N, N>(&l), narrow::<T, N, 1>(&d));
-        finish(self, l, d, state, -T::zero())
+        check_factored(&l, &d, state, -T::zero())?;
+        self.l = l;
+        self.d = d;
+        Ok(())
     }
 
     /// Bierman's scalar update per decorrelated component $(h, r, \nu)$ (Bierman 1977,
@@ -172,35 +175,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         let mut dx = SVector::<T, N>::zeros();
         let mut nis = -T::zero();
         for c in 0..M {
-            // f = Lᵀ hᵀ (a row of L for a selector).
-            let f = match &scalars.selected {
-                Some(states) => {
-                    let s = states[c].min(N - 1);
-                    SVector::<T, N>::from_fn(|k, _| l[(s, k)])
-                }
-                None => SVector::<T, N>::from_fn(|k, _| {
-                    let mut v = T::zero();
-                    for i in k..N {
-                        v += l[(i, k)] * scalars.h[(c, i)];
-                    }
-                    v
-                }),
-            };
-            // The residual of this component against the state updated so far.
-            let mut nu = scalars.residual[c];
-            for i in 0..N {
-                nu -= scalars.h[(c, i)] * dx[i];
-            }
+            let f = scalars.projected(&l, c);
             let v = SVector::<T, N>::from_fn(|k, _| d[k] * f[k]);
-            let r0 = scalars.variances[c];
-            let total = r0 + f.dot(&v);
-            if !usable_pivot(total) {
-                return Err(innovation_refusal(c, total));
-            }
-            if r0 <= T::zero() {
-                // A noiseless component: P⁺ is singular in its direction.
-                return Err(not_positive_definite(0, T::zero()));
-            }
+            let (nu, r0) = scalars.component(c, &dx, &f, &v)?;
             let mut alpha = r0;
             let mut k = SVector::<T, N>::zeros();
             for j in (0..N).rev() {
@@ -223,7 +200,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             nis += nu * nu / alpha;
         }
         let x_new = *x + dx;
-        finish(self, l, d, &x_new, nis)?;
+        check_factored(&l, &d, &x_new, nis)?;
+        self.l = l;
+        self.d = d;
         *x = x_new;
         Ok(Innovation {
             residual: *residual,
@@ -231,43 +210,6 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             nis,
         })
     }
-}
-
-/// The one end of every UD step: the guard (the new state, the NIS, $U$ finite), then the
-/// pivots of $D$ (positive, finite, normal); on success the factors are stored.
-#[inline(always)]
-fn finish<T: Real, const N: usize>(
-    factor: &mut UdFactor<T, N>,
-    l: SMatrix<T, N, N>,
-    d: SVector<T, N>,
-    state: &SVector<T, N>,
-    nis: T,
-) -> Result<(), Error> {
-    if !is_finite(entry_sum(&l) + entry_sum(state) + nis) {
-        if !nis.is_finite() {
-            return Err(Error::NonFiniteResult {
-                quantity: Quantity::NormalizedInnovation,
-            });
-        }
-        if first_non_finite(state).is_some() {
-            return Err(Error::NonFiniteResult {
-                quantity: Quantity::State,
-            });
-        }
-        if first_non_finite(&l).is_some() {
-            return Err(Error::NonFiniteResult {
-                quantity: Quantity::Covariance,
-            });
-        }
-    }
-    for j in 0..N {
-        if !usable_pivot(d[j]) {
-            return Err(not_positive_definite(j, d[j]));
-        }
-    }
-    factor.l = l;
-    factor.d = d;
-    Ok(())
 }
 
 /// Thornton's MWGS in `f64` (see [`UdFactor::predict`]): the factor $(L^-, D^-)$ of
@@ -334,25 +276,6 @@ fn refusal(pivot: usize, value: f64) -> Error {
     } else {
         Error::NonFiniteResult {
             quantity: Quantity::Covariance,
-        }
-    }
-}
-
-/// A scalar innovation variance $\alpha = h P h^\mathsf{T} + r$ that is not positive and
-/// finite.
-#[cold]
-#[inline(never)]
-#[allow(clippy::eq_op)] // value ≠ value is NaN
-pub(super) fn innovation_refusal<T: Real>(component: usize, value: T) -> Error {
-    if value.is_finite() || value != value {
-        Error::NotPositiveDefinite {
-            quantity: Quantity::InnovationCovariance,
-            pivot: component,
-            value: value.to_f64(),
-        }
-    } else {
-        Error::NonFiniteResult {
-            quantity: Quantity::InnovationCovariance,
         }
     }
 }
