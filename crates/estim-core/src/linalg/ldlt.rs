@@ -79,12 +79,22 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
             }
             p[(j, j)] = dj;
             inv_d[j] = inv;
-            for i in (j + 1)..M {
-                let mut v = a[(i, j)];
-                for k in 0..j {
-                    v -= p[(i, k)] * p[(j, k)] * p[(k, k)];
+            // l_ij = (a_ij − Σ_{k<j} l_ik l_jk d_k) / d_j for i > j, by columns: column j
+            // (still holding a below the diagonal) less each earlier column k in turn — the
+            // same products subtracted in the same order as entry by entry, so the same
+            // result to the bit, but as contiguous slice operations (no bounds checks; they
+            // vectorize).
+            let (done, rest) = p.as_mut_slice().split_at_mut(j * M);
+            let col_j = &mut rest[..M];
+            for k in 0..j {
+                let col_k = &done[k * M..(k + 1) * M];
+                let (ljk, dk) = (col_k[j], col_k[k]);
+                for (x, y) in col_j[j + 1..].iter_mut().zip(&col_k[j + 1..]) {
+                    *x -= *y * ljk * dk;
                 }
-                p[(i, j)] = v * inv;
+            }
+            for x in &mut col_j[j + 1..] {
+                *x *= inv;
             }
         }
         Ok(Ldlt { packed: p, inv_d })
