@@ -1,11 +1,12 @@
 //! The Rauch–Tung–Striebel fixed-interval smoother, for the Kalman filter and the EKF.
 
 use crate::linalg::{Ldlt, ensure_finite_result, symmetrize};
-use crate::{
-    CovarianceForm, DiscreteStep, Error, Estimate, Joseph, KalmanFilter, MeasurementModel,
-    ProcessModel, Quantity, Real,
-};
-use nalgebra::{SMatrix, SVector};
+#[cfg(feature = "alloc")]
+use crate::{CovarianceForm, DiscreteStep, Joseph, KalmanFilter, MeasurementModel, ProcessModel};
+use crate::{Error, Estimate, Quantity, Real};
+use nalgebra::SMatrix;
+#[cfg(feature = "alloc")]
+use nalgebra::SVector;
 
 /// What a forward (filtering) pass knows at one time index $k$, as the smoother needs it.
 ///

@@ -6,7 +6,7 @@ use super::{
 };
 use crate::linalg::{Ldlt, mirror_lower};
 use crate::{Error, Innovation, Quantity, Real};
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{ComplexField, SMatrix, SVector};
 
 /// The covariance of the [`SquareRoot`](super::SquareRoot) form: $P = S S^\mathsf{T}$ with
 /// $S$ lower triangular, its diagonal positive, finite and normal after every step.
@@ -206,7 +206,7 @@ fn householder<const N: usize>(
     let mut top = (phi * s_prior).transpose();
     let mut bottom = g.transpose();
     for k in 0..N {
-        let root = d_noise[k].sqrt();
+        let root = ComplexField::sqrt(d_noise[k]);
         for i in 0..N {
             bottom[(k, i)] *= root;
         }
@@ -222,7 +222,7 @@ fn householder<const N: usize>(
         for k in 0..rows {
             sigma2 += bottom[(k, i)] * bottom[(k, i)];
         }
-        let sigma = sigma2.sqrt();
+        let sigma = ComplexField::sqrt(sigma2);
         if !usable_pivot(sigma) {
             return Err((i, sigma));
         }
