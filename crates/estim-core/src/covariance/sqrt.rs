@@ -168,7 +168,8 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
                 }
                 // a² + f_j² ≤ α, which is finite: no overflow.
                 let rho = (a * a + fj * fj).sqrt();
-                let (cos, sin) = (a / rho, fj / rho);
+                let inv = T::one() / rho;
+                let (cos, sin) = (a * inv, fj * inv);
                 for i in j..N {
                     let kb = kbar[i];
                     let sij = s[(i, j)];

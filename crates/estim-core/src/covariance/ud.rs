@@ -178,16 +178,19 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             let f = scalars.projected(&l, c);
             let v = SVector::<T, N>::from_fn(|k, _| d[k] * f[k]);
             let (nu, r0) = scalars.component(c, &dx, &f, &v)?;
+            // One reciprocal per j: 1/α_j serves D⁺_j now and λ (as 1/β) at the next j.
             let mut alpha = r0;
+            let mut inv_alpha = T::one() / r0;
             let mut k = SVector::<T, N>::zeros();
             for j in (0..N).rev() {
                 if f[j] == T::zero() {
                     continue;
                 }
-                let beta = alpha;
+                let (beta, inv_beta) = (alpha, inv_alpha);
                 alpha += f[j] * v[j];
-                let lambda = -f[j] / beta;
-                d[j] = d[j] * beta / alpha;
+                inv_alpha = T::one() / alpha;
+                let lambda = -f[j] * inv_beta;
+                d[j] = d[j] * (beta * inv_alpha);
                 for i in (j + 1)..N {
                     let lij = l[(i, j)];
                     l[(i, j)] = lij + lambda * k[i];
@@ -195,9 +198,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
                 }
                 k[j] = v[j];
             }
-            let gain = k / alpha;
-            dx += gain * nu;
-            nis += nu * nu / alpha;
+            let e = nu * inv_alpha;
+            dx += k * e;
+            nis += nu * e;
         }
         let x_new = *x + dx;
         check_factored(&l, &d, &x_new, nis)?;
