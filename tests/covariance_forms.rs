@@ -1047,7 +1047,7 @@ pub fn properties_difference<const N: usize>(a: &Estimate<f64, N>, b: &Estimate<
 /// form is exact; the factored forms keep the variances exact and the result positive
 /// definite, but their off-diagonal entry loses digits — Bierman's and Carlson's updates are
 /// backward stable in $f = L^\mathsf{T} h^\mathsf{T}$, not in $h$, and this entry is that
-/// sensitive. The bound asserted, 1e-4, is the size of the loss measured (7.5e-6 UD, 2.8e-5 square root),
+/// sensitive. The bound asserted, 1e-4, is the size of the loss measured (1.6e-5 UD, 2.8e-5 square root),
 /// rounded up to a power of ten, stated in the README as a limitation.
 #[test]
 fn a_fix_of_the_trailing_state_loses_digits_off_the_diagonal_in_the_factored_forms() {
