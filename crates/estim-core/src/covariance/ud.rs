@@ -190,7 +190,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
                 alpha += f[j] * v[j];
                 inv_alpha = T::one() / alpha;
                 let lambda = -f[j] * inv_beta;
-                d[j] = d[j] * (beta * inv_alpha);
+                d[j] *= beta * inv_alpha;
                 for i in (j + 1)..N {
                     let lij = l[(i, j)];
                     l[(i, j)] = lij + lambda * k[i];
