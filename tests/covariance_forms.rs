@@ -66,7 +66,6 @@ fn to_dynamic<const R: usize, const C: usize>(a: &SMatrix<f64, R, C>) -> DMatrix
 pub struct Outcome {
     pub form: FormKind,
     pub result: Result<DMatrix<f64>, estim::Error>,
-    pub factor_valid: bool,
 }
 
 fn run_form<F: CovarianceForm, const N: usize, const M: usize>(form: F, case: &Case) -> Outcome {
@@ -101,7 +100,6 @@ fn run_form<F: CovarianceForm, const N: usize, const M: usize>(form: F, case: &C
     }
     Outcome {
         form: F::KIND,
-        factor_valid: result.is_ok(),
         result,
     }
 }
@@ -184,7 +182,6 @@ fn every_form_matches_the_50_digit_reference() {
                             case.name, o.form
                         ));
                     }
-                    assert!(o.factor_valid);
                 }
                 Err(err) => {
                     line += &format!(" {:>10}", "refused");

@@ -444,6 +444,21 @@ pub(crate) fn not_positive_definite<T: Real>(pivot: usize, value: T) -> Error {
     }
 }
 
+/// The error of a factored time update (MWGS, Householder) whose pivot or column norm,
+/// computed in `f64`, is not usable: an overflow, or a covariance that is not positive
+/// definite.
+#[cold]
+#[inline(never)]
+pub(crate) fn time_update_refusal(pivot: usize, value: f64) -> Error {
+    if value.is_finite() {
+        not_positive_definite(pivot, value)
+    } else {
+        Error::NonFiniteResult {
+            quantity: Quantity::Covariance,
+        }
+    }
+}
+
 /// `true` when `d` is a usable pivot of a factor: positive, finite, and with a finite
 /// reciprocal (not subnormal).
 #[inline(always)]

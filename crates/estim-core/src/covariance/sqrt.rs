@@ -1,8 +1,8 @@
 //! The square-root form: $P = S S^\mathsf{T}$, $S$ lower triangular (SPEC.md §6).
 
 use super::{
-    CovarianceFactor, NoiseFactor, check_factored, decorrelate, narrow, not_positive_definite,
-    sealed, usable_pivot, widen,
+    CovarianceFactor, NoiseFactor, check_factored, decorrelate, narrow, sealed,
+    time_update_refusal, usable_pivot, widen,
 };
 use crate::linalg::{Ldlt, mirror_lower};
 use crate::{Error, Innovation, Quantity, Real};
@@ -126,7 +126,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
             &widen(&g.d),
             g.diagonal,
         )
-        .map_err(|(i, sigma)| refusal(i, sigma))?;
+        .map_err(|(i, sigma)| time_update_refusal(i, sigma))?;
         let r = narrow::<T, N, N>(&s);
         check_factored(&r, &r.diagonal(), state, -T::zero())?;
         self.s = r;
@@ -258,17 +258,4 @@ fn householder<const N: usize>(
         }
     }
     Ok(r)
-}
-
-/// A column of the time-update array whose norm is not usable.
-#[cold]
-#[inline(never)]
-fn refusal(pivot: usize, value: f64) -> Error {
-    if value.is_finite() {
-        not_positive_definite(pivot, value)
-    } else {
-        Error::NonFiniteResult {
-            quantity: Quantity::Covariance,
-        }
-    }
 }

@@ -2,8 +2,8 @@
 //! order (SPEC.md §6; Bierman 1977, ch. V–VI).
 
 use super::{
-    CovarianceFactor, NoiseFactor, check_factored, decorrelate, narrow, not_positive_definite,
-    sealed, usable_pivot, widen,
+    CovarianceFactor, NoiseFactor, check_factored, decorrelate, narrow, sealed,
+    time_update_refusal, usable_pivot, widen,
 };
 use crate::linalg::{Udu, ldl, mirror_lower};
 use crate::{Error, Innovation, Quantity, Real};
@@ -141,7 +141,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             &widen(&g.g),
             &widen(&g.d),
         )
-        .map_err(|(j, dj)| refusal(j, dj))?;
+        .map_err(|(j, dj)| time_update_refusal(j, dj))?;
         let (l, d) = (narrow::<T, N, N>(&l), narrow::<T, N, 1>(&d));
         check_factored(&l, &d, state, -T::zero())?;
         self.l = l;
@@ -268,17 +268,4 @@ fn mwgs<const N: usize>(
         }
     }
     Ok((l, d))
-}
-
-/// A pivot of MWGS that is not usable.
-#[cold]
-#[inline(never)]
-fn refusal(pivot: usize, value: f64) -> Error {
-    if value.is_finite() {
-        not_positive_definite(pivot, value)
-    } else {
-        Error::NonFiniteResult {
-            quantity: Quantity::Covariance,
-        }
-    }
 }
