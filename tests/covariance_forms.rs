@@ -389,12 +389,8 @@ impl<const N: usize> ProcessModel<f64, N> for RawProcess<N> {
         &self,
         x: &SVector<f64, N>,
         _step: Step<f64>,
-    ) -> Result<DiscreteStep<f64, N>, estim::Error> {
-        Ok(DiscreteStep {
-            state: self.phi * x,
-            transition_matrix: self.phi,
-            process_noise: self.q,
-        })
+    ) -> Result<DiscreteStep<'_, f64, N>, estim::Error> {
+        Ok(DiscreteStep::new(self.phi * x, self.phi, self.q))
     }
 }
 
@@ -409,11 +405,14 @@ impl<const N: usize, const M: usize> MeasurementModel<f64, N, M> for RawSensor<N
     fn measurement(&self, x: &SVector<f64, N>) -> SVector<f64, M> {
         SVector::from_element(x[0])
     }
-    fn jacobian(&self, _x: &SVector<f64, N>) -> SMatrix<f64, M, N> {
-        self.h
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<f64, M, M>> {
+        (self.r).into()
     }
-    fn noise_covariance(&self) -> SMatrix<f64, M, M> {
-        self.r
+}
+
+impl<const N: usize, const M: usize> MeasurementJacobian<f64, N, M> for RawSensor<N, M> {
+    fn jacobian(&self, _x: &SVector<f64, N>) -> Lent<'_, SMatrix<f64, M, N>> {
+        (self.h).into()
     }
 }
 
@@ -987,7 +986,10 @@ fn the_rts_smoother_runs_on_every_form() {
     let model = (process, sensor);
     fn smoothed<F: CovarianceForm>(
         form: F,
-        model: &(impl ProcessModel<f64, 4>, impl MeasurementModel<f64, 4, 2>),
+        model: &(
+            impl ProcessModel<f64, 4>,
+            impl MeasurementJacobian<f64, 4, 2>,
+        ),
     ) -> (Vec<Estimate<f64, 4>>, Vec<Estimate<f64, 4>>) {
         let prior =
             Estimate::new(SVector::zeros(), SMatrix::<f64, 4, 4>::identity() * 100.0).unwrap();

@@ -42,7 +42,7 @@ fn discretize<T: Real, D: Discretizer<T>, const N: usize, const P: usize>(
             Step::new(T::zero(), dt).expect("dt"),
         )
         .expect("discretize");
-    (d.transition_matrix, d.process_noise)
+    ((*d.transition_matrix), (*d.process_noise))
 }
 
 /// Asserts `x` equals `e` to relative `tol` entrywise (see the module docs).
@@ -547,18 +547,21 @@ impl SystemModel<f64, 2> for VaryingSystem {
     fn dynamics(&self, x: &Vector2<f64>, step: Step<f64>) -> Vector2<f64> {
         varying_f(step.t) * x
     }
-    fn jacobian(&self, _x: &Vector2<f64>, step: Step<f64>) -> Matrix2<f64> {
-        varying_f(step.t)
+}
+
+impl SystemJacobian<f64, 2> for VaryingSystem {
+    fn jacobian(&self, _x: &Vector2<f64>, step: Step<f64>) -> Lent<'_, Matrix2<f64>> {
+        (varying_f(step.t)).into()
     }
 }
 
 impl NoiseModel<f64, 2> for VaryingNoise {
     type Domain = Continuous;
-    fn covariance(&self, step: Step<f64>) -> Matrix2<f64> {
+    fn covariance(&self, step: Step<f64>) -> Lent<'_, Matrix2<f64>> {
         let t = step.t;
         let a = 0.2 * (1.0 + 0.5 * (2.0 * t).cos());
         let c = 0.05 * t.sin();
-        Matrix2::new(a, c, c, 1.0 + 0.5 * t.sin())
+        (Matrix2::new(a, c, c, 1.0 + 0.5 * t.sin())).into()
     }
 }
 
@@ -585,13 +588,14 @@ fn time_varying_models_converge_at_the_documented_orders() {
         let (mut phi_ref, mut q_ref) = (Matrix2::identity(), Matrix2::zeros());
         for i in 0..sub {
             let d = one(&Method::VanLoan, t0 + i as f64 * delta, delta);
-            phi_ref = d.transition_matrix * phi_ref;
-            q_ref = d.transition_matrix * q_ref * d.transition_matrix.transpose() + d.process_noise;
+            phi_ref = (*d.transition_matrix) * phi_ref;
+            q_ref = (*d.transition_matrix) * q_ref * (*d.transition_matrix).transpose()
+                + (*d.process_noise);
         }
         for (k, method) in methods().iter().enumerate() {
             let d = one(method, t0, h);
-            errs[k][0].push((d.transition_matrix - phi_ref).abs().max());
-            errs[k][1].push((d.process_noise - q_ref).abs().max());
+            errs[k][0].push(((*d.transition_matrix) - phi_ref).abs().max());
+            errs[k][1].push(((*d.process_noise) - q_ref).abs().max());
         }
     }
     let predicted = [[2.0, 2.0], [2.0, 3.0], [3.0, 3.0]];
@@ -950,15 +954,18 @@ impl SystemModel<f64, 1> for NanSystem {
     fn dynamics(&self, x: &Vector1<f64>, _: Step<f64>) -> Vector1<f64> {
         *x
     }
-    fn jacobian(&self, _: &Vector1<f64>, _: Step<f64>) -> Matrix1<f64> {
-        Matrix1::new(f64::NAN)
+}
+
+impl SystemJacobian<f64, 1> for NanSystem {
+    fn jacobian(&self, _: &Vector1<f64>, _: Step<f64>) -> Lent<'_, Matrix1<f64>> {
+        (Matrix1::new(f64::NAN)).into()
     }
 }
 struct InfNoise;
 impl NoiseModel<f64, 1> for InfNoise {
     type Domain = Continuous;
-    fn covariance(&self, _: Step<f64>) -> Matrix1<f64> {
-        Matrix1::new(f64::INFINITY)
+    fn covariance(&self, _: Step<f64>) -> Lent<'_, Matrix1<f64>> {
+        (Matrix1::new(f64::INFINITY)).into()
     }
 }
 
@@ -1113,9 +1120,9 @@ fn variable_steps() {
             .unwrap()
     };
     let (h, full) = (step(0.01), step(0.02));
-    let phi2 = h.transition_matrix * h.transition_matrix;
-    let q2 =
-        h.transition_matrix * h.process_noise * h.transition_matrix.transpose() + h.process_noise;
+    let phi2 = (*h.transition_matrix) * (*h.transition_matrix);
+    let q2 = (*h.transition_matrix) * (*h.process_noise) * (*h.transition_matrix).transpose()
+        + (*h.process_noise);
     assert!(norm_rel(&phi2, &full.transition_matrix) < 1e-14);
     assert!(
         max_rel(&q2, &full.process_noise) < 1e-12,
@@ -1127,7 +1134,7 @@ fn variable_steps() {
     let d = VanLoan
         .discretize(&system, &noise, &x, Step::new(0.0, 0.01).unwrap())
         .unwrap();
-    assert_eq!(d.state, d.transition_matrix * x);
+    assert_eq!(d.state, (*d.transition_matrix) * x);
 }
 
 /// Discretized evaluates the models once: the stored pair is what one discretization at
@@ -1147,8 +1154,8 @@ fn discretized_stores_one_discretization() {
             Step::new(0.0, 0.01).unwrap(),
         )
         .unwrap();
-    assert_eq!(*once.transition_matrix(), d.transition_matrix);
-    assert_eq!(*once.process_noise(), d.process_noise);
+    assert_eq!(*once.transition_matrix(), (*d.transition_matrix));
+    assert_eq!(*once.process_noise(), (*d.process_noise));
     assert_eq!(once.system(), &system);
     assert_eq!(once.noise(), &noise);
     assert_eq!(Method::from(Trapezoid), Method::Trapezoid);

@@ -21,8 +21,11 @@ impl<F: Fn(&SVector<f64, 2>) -> SVector<f64, 2>> SystemModel<f64, 2> for FnSyste
     fn dynamics(&self, x: &SVector<f64, 2>, _: Step<f64>) -> SVector<f64, 2> {
         (self.f)(x)
     }
-    fn jacobian(&self, _: &SVector<f64, 2>, _: Step<f64>) -> SMatrix<f64, 2, 2> {
-        self.jacobian
+}
+
+impl<F: Fn(&SVector<f64, 2>) -> SVector<f64, 2>> SystemJacobian<f64, 2> for FnSystem<F> {
+    fn jacobian(&self, _: &SVector<f64, 2>, _: Step<f64>) -> Lent<'_, SMatrix<f64, 2, 2>> {
+        (self.jacobian).into()
     }
 }
 struct FnSensor;
@@ -30,11 +33,14 @@ impl MeasurementModel<f64, 2, 1> for FnSensor {
     fn measurement(&self, x: &SVector<f64, 2>) -> SVector<f64, 1> {
         Vector1::new(x[0] + 0.5 * x[1])
     }
-    fn jacobian(&self, _: &SVector<f64, 2>) -> SMatrix<f64, 1, 2> {
-        RowVector2::new(1.0, 0.5)
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<f64, 1, 1>> {
+        (Matrix1::new(0.3)).into()
     }
-    fn noise_covariance(&self) -> SMatrix<f64, 1, 1> {
-        Matrix1::new(0.3)
+}
+
+impl MeasurementJacobian<f64, 2, 1> for FnSensor {
+    fn jacobian(&self, _: &SVector<f64, 2>) -> Lent<'_, SMatrix<f64, 1, 2>> {
+        (RowVector2::new(1.0, 0.5)).into()
     }
 }
 

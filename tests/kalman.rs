@@ -215,11 +215,14 @@ impl MeasurementModel<f64, 2, 1> for RawMeasurement {
     fn measurement(&self, x: &SVector<f64, 2>) -> SVector<f64, 1> {
         self.h * x
     }
-    fn jacobian(&self, _x: &SVector<f64, 2>) -> SMatrix<f64, 1, 2> {
-        self.h
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<f64, 1, 1>> {
+        (Matrix1::new(self.r)).into()
     }
-    fn noise_covariance(&self) -> SMatrix<f64, 1, 1> {
-        Matrix1::new(self.r)
+}
+
+impl MeasurementJacobian<f64, 2, 1> for RawMeasurement {
+    fn jacobian(&self, _x: &SVector<f64, 2>) -> Lent<'_, SMatrix<f64, 1, 2>> {
+        (self.h).into()
     }
 }
 
@@ -328,8 +331,11 @@ impl SystemModel<f64, 2> for NanDynamics {
     fn dynamics(&self, x: &SVector<f64, 2>, _step: Step<f64>) -> SVector<f64, 2> {
         Vector2::new(x[0].sqrt() * f64::NAN, x[1])
     }
-    fn jacobian(&self, _x: &SVector<f64, 2>, _step: Step<f64>) -> SMatrix<f64, 2, 2> {
-        Matrix2::identity()
+}
+
+impl SystemJacobian<f64, 2> for NanDynamics {
+    fn jacobian(&self, _x: &SVector<f64, 2>, _step: Step<f64>) -> Lent<'_, SMatrix<f64, 2, 2>> {
+        (Matrix2::identity()).into()
     }
 }
 
@@ -552,12 +558,32 @@ proptest! {
     }
 }
 
-/// A selector measurement (`LinearMeasurement::selecting`) gives the update of the same
-/// dense H: the dense products only add exact zeros, so x̂, P, the innovation and the NIS
-/// agree to rounding (1e-15 relative here) over a long run of predicts and updates, for
-/// one measured state and for several (in any order, with a repeat-free subset).
+/// A selector measurement is recognized from its H however it was made
+/// (`LinearMeasurement::selecting`, `LinearMeasurement::new` with rows of the identity, or
+/// a user model that declares nothing), and all three give the same update to the bit;
+/// over a long run of predicts and updates it agrees with the literal textbook filter
+/// (`estim::reference`, from the same prior at every step) to 1e-13 relative, for one measured state and for several (in any
+/// order). That the gathered products equal the dense ones to the bit is tested inside
+/// the crate (`covariance::joseph::tests`), where the dense path can be forced.
 #[test]
 fn selector_measurement_equals_the_dense_update() {
+    struct UserFix<const N: usize, const M: usize> {
+        h: SMatrix<f64, M, N>,
+        r: SMatrix<f64, M, M>,
+    }
+    impl<const N: usize, const M: usize> MeasurementModel<f64, N, M> for UserFix<N, M> {
+        fn measurement(&self, x: &SVector<f64, N>) -> SVector<f64, M> {
+            self.h * x
+        }
+        fn noise_covariance(&self) -> Lent<'_, SMatrix<f64, M, M>> {
+            Lent::Borrowed(&self.r)
+        }
+    }
+    impl<const N: usize, const M: usize> MeasurementJacobian<f64, N, M> for UserFix<N, M> {
+        fn jacobian(&self, _: &SVector<f64, N>) -> Lent<'_, SMatrix<f64, M, N>> {
+            Lent::Borrowed(&self.h)
+        }
+    }
     fn run<const N: usize, const M: usize>(states: [usize; M]) {
         let phi = SMatrix::<f64, N, N>::from_fn(|i, j| {
             if i == j {
@@ -576,43 +602,51 @@ fn selector_measurement_equals_the_dense_update() {
         );
         let r = SMatrix::<f64, M, M>::from_fn(|i, j| if i == j { 0.5 + i as f64 } else { 0.1 });
         let selector = LinearMeasurement::<f64, N, M>::selecting(states, r).unwrap();
-        let dense = LinearMeasurement::new(*selector.matrix(), r).unwrap();
+        let found = LinearMeasurement::new(*selector.matrix(), r).unwrap();
+        let user = UserFix {
+            h: *selector.matrix(),
+            r,
+        };
         assert_eq!(selector.selected(), Some(&states));
-        assert_eq!(dense.selected(), None);
+        assert_eq!(found.selected(), Some(&states));
         let p0 = SMatrix::<f64, N, N>::from_fn(|i, j| if i == j { 4.0 } else { 0.5 });
-        let mut a = KalmanFilter::new(Estimate::new(SVector::zeros(), p0).unwrap());
-        let mut b = a;
+        let x0 = SVector::<f64, N>::zeros();
+        let mut a = KalmanFilter::new(Estimate::new(x0, p0).unwrap());
+        let (mut b, mut c) = (a, a);
         for k in 0..300 {
-            a.predict(&process, 0.1).unwrap();
-            b.predict(&process, 0.1).unwrap();
+            for f in [&mut a, &mut b, &mut c] {
+                f.predict(&process, 0.1).unwrap();
+            }
             let z = SVector::<f64, M>::from_fn(|i, _| ((k * 7 + i) as f64 * 0.37).sin() * 3.0);
+            // The textbook update from the same prior: each step's own error, not 300 steps
+            // of two rounding sequences drifting apart.
+            let (x, p, nis) =
+                estim::reference::update(a.state(), &a.covariance(), &z, selector.matrix(), &r)
+                    .unwrap();
             let ia = a.update(&selector, &z).unwrap();
-            let ib = b.update(&dense, &z).unwrap();
-            let scale = 1.0 + b.covariance().abs().max() + b.state().abs().max();
+            assert_eq!(ia, b.update(&found, &z).unwrap());
+            assert_eq!(ia, c.update(&user, &z).unwrap());
+            assert_eq!(bits(&a), bits(&b));
+            assert_eq!(bits(&a), bits(&c));
+            let scale = 1.0 + p.abs().max() + x.abs().max();
             assert!(
-                (a.state() - b.state()).abs().max() <= 1e-15 * scale,
+                (a.state() - x).abs().max() <= 1e-13 * scale,
                 "x at {k}: {:e}",
-                (a.state() - b.state()).abs().max() / scale
+                (a.state() - x).abs().max() / scale
             );
             assert!(
-                (a.covariance() - b.covariance()).abs().max() <= 1e-15 * scale,
+                (a.covariance() - p).abs().max() <= 1e-13 * scale,
                 "P at {k}: {:e}",
-                (a.covariance() - b.covariance()).abs().max() / scale
+                (a.covariance() - p).abs().max() / scale
             );
             assert_eq!(a.covariance(), a.covariance().transpose());
-            assert!(
-                (ia.nis - ib.nis).abs() <= 1e-13 * (1.0 + ib.nis),
-                "NIS at {k}"
-            );
-            assert!((ia.covariance - ib.covariance).abs().max() <= 1e-15 * scale);
-            // The read-only queries go through the same update.
-            let post = a.posterior(&selector, &z).unwrap();
-            assert!(
-                (post.state - b.posterior(&dense, &z).unwrap().state)
-                    .abs()
-                    .max()
-                    <= 1e-14 * scale
-            );
+            assert!((ia.nis - nis).abs() <= 1e-12 * (1.0 + nis), "NIS at {k}");
+            // The read-only query goes through the same update.
+            assert_eq!(a.posterior(&selector, &z).unwrap().state, {
+                let mut d = a;
+                d.update(&selector, &z).unwrap();
+                *d.state()
+            });
         }
     }
     run::<3, 1>([0]);
@@ -621,8 +655,7 @@ fn selector_measurement_equals_the_dense_update() {
     run::<15, 6>([0, 1, 2, 3, 4, 5]);
 }
 
-/// A selector naming a state that does not exist is refused where it is built, and a
-/// user model declaring one is refused at the update, the filter unchanged.
+/// A selector naming a state that does not exist is refused where it is built.
 #[test]
 fn selector_out_of_range_is_refused() {
     let r = Matrix1::new(1.0);
@@ -633,36 +666,11 @@ fn selector_out_of_range_is_refused() {
             ..
         })
     ));
-    struct Bad;
-    impl MeasurementModel<f64, 2, 1> for Bad {
-        fn measurement(&self, x: &Vector2<f64>) -> Vector1<f64> {
-            Vector1::new(x[0])
-        }
-        fn jacobian(&self, _x: &Vector2<f64>) -> RowVector2<f64> {
-            RowVector2::new(1.0, 0.0)
-        }
-        fn noise_covariance(&self) -> Matrix1<f64> {
-            Matrix1::new(1.0)
-        }
-        fn selected_states(&self) -> Option<&[usize; 1]> {
-            Some(&[7])
-        }
-    }
-    let mut kf = cv_filter();
-    let before = bits(&kf);
-    assert!(matches!(
-        kf.update(&Bad, &Vector1::new(1.0)),
-        Err(Error::InvalidParameter {
-            name: "selected state",
-            ..
-        })
-    ));
-    assert_eq!(bits(&kf), before);
 }
 
-/// The predict that lends Φ and Q_d (`predict`) and the one that copies them into a
-/// `DiscreteStep` (`predict_step`) compute the same step, bit for bit; so do a model that
-/// lends nothing (the default `with_discrete_step`).
+/// `predict` and `predict_step` (which returns the `DiscreteStep` it applied) compute the
+/// same step, bit for bit, and a model that lends its Φ and Q_d (`Lent::Borrowed`) and one
+/// that hands over copies (`DiscreteStep::new`) give the same filter.
 #[test]
 fn lent_and_copied_predicts_agree_bit_for_bit() {
     struct Copied(Matrix2<f64>, Matrix2<f64>);
@@ -671,12 +679,8 @@ fn lent_and_copied_predicts_agree_bit_for_bit() {
             &self,
             x: &Vector2<f64>,
             _step: Step<f64>,
-        ) -> Result<DiscreteStep<f64, 2>, Error> {
-            Ok(DiscreteStep {
-                state: self.0 * x,
-                transition_matrix: self.0,
-                process_noise: self.1,
-            })
+        ) -> Result<DiscreteStep<'_, f64, 2>, Error> {
+            Ok(DiscreteStep::new(self.0 * x, self.0, self.1))
         }
     }
     let phi = Matrix2::new(1.0, 0.1, 0.0, 1.0);
@@ -692,7 +696,7 @@ fn lent_and_copied_predicts_agree_bit_for_bit() {
     for _ in 0..50 {
         a.predict(&lent, 0.1).unwrap();
         let step = b.predict_step(&lent, 0.1).unwrap();
-        assert_eq!(step.transition_matrix, phi);
+        assert_eq!(*step.transition_matrix, phi);
         c.predict(&copied, 0.1).unwrap();
         assert_eq!(bits(&a), bits(&b));
         assert_eq!(bits(&a), bits(&c));
@@ -767,12 +771,12 @@ fn lcg(state: &mut u64) -> f64 {
     ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
 }
 
-/// The predict of a Φ whose last rows are zero off the diagonal (found by
-/// `DiscreteLinearSystem::new`; used from n = 9 where whole row blocks can be skipped, so
-/// some of these tails take the structured path and some the dense one) equals the dense
-/// predict of the same model declared without the structure, exactly, over 200
-/// predict + update steps, in f64 and f32, for tails of 1, 6, 11 and N rows;
-/// `predict_step` agrees bit for bit with `predict`.
+/// The predict of a Φ whose last rows are zero off the diagonal (found from Φ by the
+/// filter; used from n = 9 where whole row blocks can be skipped) is the same, bit for bit,
+/// whether the model lends Φ (`DiscreteLinearSystem`) or hands over a copy (a user model),
+/// over 200 predict + update steps, in f64 and f32, for tails of 1, 6, 11 and N rows;
+/// `predict_step` agrees bit for bit with `predict`. (That the skipped products are exact
+/// zeros, so the path equals the dense products, is tested inside the crate.)
 #[test]
 fn a_diagonal_tail_predicts_as_the_dense_model() {
     struct Dense<T: Real, const N: usize>(SMatrix<T, N, N>, SMatrix<T, N, N>);
@@ -781,12 +785,8 @@ fn a_diagonal_tail_predicts_as_the_dense_model() {
             &self,
             x: &SVector<T, N>,
             _step: Step<T>,
-        ) -> Result<DiscreteStep<T, N>, Error> {
-            Ok(DiscreteStep {
-                state: self.0 * x,
-                transition_matrix: self.0,
-                process_noise: self.1,
-            })
+        ) -> Result<DiscreteStep<'_, T, N>, Error> {
+            Ok(DiscreteStep::new(self.0 * x, self.0, self.1))
         }
     }
     fn case<T: Real, const N: usize>(tail: usize, seed: u64) {
@@ -810,10 +810,7 @@ fn a_diagonal_tail_predicts_as_the_dense_model() {
             DiscreteLinearSystem::new(phi_t).unwrap(),
             DiscreteNoise::new(q_t).unwrap(),
         );
-        assert_eq!(declared.0.diagonal_tail(), tail);
-        assert_eq!(ProcessModel::diagonal_tail(&declared), tail);
         let dense = Dense(phi_t, q_t);
-        assert_eq!(ProcessModel::diagonal_tail(&dense), 0);
         let sensor = LinearMeasurement::new(h.map(cast), r.map(cast)).unwrap();
         let p0 = SMatrix::<T, N, N>::identity();
         let x0 = SVector::<T, N>::from_fn(|_, _| cast(lcg(&mut rng)));
@@ -854,7 +851,6 @@ fn a_diagonal_tail_predict_that_overflows_is_refused() {
         DiscreteLinearSystem::new(phi).unwrap(),
         DiscreteNoise::new(SMatrix::<f64, 12, 12>::identity()).unwrap(),
     );
-    assert_eq!(process.0.diagonal_tail(), 11);
     let p = SMatrix::<f64, 12, 12>::identity() * 1e308;
     let mut kf = KalmanFilter::new(Estimate::new(SVector::zeros(), p).unwrap());
     let before = bits(&kf);

@@ -154,8 +154,8 @@ fn family(steps: usize) -> usize {
                     time: (k + 1) as f64 * 0.01,
                     predicted,
                     filtered: ekf.estimate(),
-                    transition_matrix: step.transition_matrix,
-                    process_noise: step.process_noise,
+                    transition_matrix: *step.transition_matrix,
+                    process_noise: *step.process_noise,
                 };
             }
         }

@@ -9,8 +9,8 @@ use crate::{
 };
 use estim_core::params::{positive, require};
 use estim_core::{
-    CovarianceForm, Estimate, Innovation, Joseph, KalmanFilter, MeasurementModel, ProcessModel,
-    Real,
+    CovarianceForm, Estimate, Innovation, Joseph, KalmanFilter, MeasurementJacobian,
+    MeasurementModel, ProcessModel, Real,
 };
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::SVector;
@@ -102,7 +102,7 @@ impl<T, const N: usize, const M: usize, P, H, F> FilterUnderTest<T, N, M>
 where
     T: Real,
     P: ProcessModel<T, N>,
-    H: MeasurementModel<T, N, M>,
+    H: MeasurementJacobian<T, N, M>,
     F: CovarianceForm,
 {
     #[inline]

@@ -5,7 +5,7 @@
 use crate::expm::{BlockUpperTriangular, expm_block_upper_triangular, max_theta};
 use crate::linalg::{ensure_finite, ensure_finite_result, symmetrize};
 use crate::{
-    Continuous, DiscreteStep, Error, NoiseModel, ProcessModel, Quantity, Real, Step, SystemModel,
+    Continuous, DiscreteStep, Error, NoiseModel, ProcessModel, Quantity, Real, Step, SystemJacobian,
 };
 use nalgebra::{SMatrix, SVector};
 
@@ -13,8 +13,8 @@ use nalgebra::{SMatrix, SVector};
 /// $(\Phi \hat x, \Phi, Q_d)$ (SPEC.md §2).
 ///
 /// A continuous model $\dot x = F x + G w$, $E\\{w(t)w(\tau)^\mathsf{T}\\} = Q\\,\delta(t-\tau)$
-/// (SPEC.md §1 \[1\]), is a [`SystemModel`] and a [`NoiseModel`] in the [`Continuous`] domain:
-/// the system gives $F$ ([`SystemModel::jacobian`]) and the noise its intensity
+/// (SPEC.md §1 \[1\]), is a [`SystemJacobian`] and a [`NoiseModel`] in the [`Continuous`] domain:
+/// the system gives $F$ ([`SystemJacobian::jacobian`]) and the noise its intensity
 /// $W = G Q G^\mathsf{T}$ ([`NoiseModel::covariance`]). A [`Discretizer`] turns them into the
 /// discrete step $x_{k+1} = \Phi x_k + w_k$, $E\\{w_k w_k^\mathsf{T}\\} = Q_d$ (SPEC.md §1 \[4\],
 /// \[6\]) that [`KalmanFilter::predict`](crate::KalmanFilter::predict) consumes:
@@ -58,9 +58,9 @@ pub trait Discretizer<T: Real> {
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<T, N>, Error>
+    ) -> Result<DiscreteStep<'static, T, N>, Error>
     where
-        S: SystemModel<T, N, Domain = Continuous> + ?Sized,
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized;
 }
 
@@ -72,9 +72,9 @@ impl<T: Real, D: Discretizer<T>> Discretizer<T> for &D {
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<T, N>, Error>
+    ) -> Result<DiscreteStep<'static, T, N>, Error>
     where
-        S: SystemModel<T, N, Domain = Continuous> + ?Sized,
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
     {
         (**self).discretize(system, noise, x, step)
@@ -96,9 +96,9 @@ fn system_matrix<T: Real, const N: usize, S>(
     t: T,
 ) -> Result<SMatrix<T, N, N>, Error>
 where
-    S: SystemModel<T, N, Domain = Continuous> + ?Sized,
+    S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
 {
-    let f = system.jacobian(x, Step { t, dt: step.dt });
+    let f = system.jacobian(x, Step { t, dt: step.dt }).into_owned();
     ensure_finite(&f, Quantity::TransitionMatrix)?;
     Ok(f)
 }
@@ -113,7 +113,7 @@ fn intensity<T: Real, const N: usize, Q>(
 where
     Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
 {
-    let w = noise.covariance(Step { t, dt: step.dt });
+    let w = noise.covariance(Step { t, dt: step.dt }).into_owned();
     ensure_finite(&w, Quantity::ProcessNoise)?;
     Ok(w)
 }
@@ -124,17 +124,13 @@ fn finish<T: Real, const N: usize>(
     x: &SVector<T, N>,
     phi: SMatrix<T, N, N>,
     q_d: &SMatrix<T, N, N>,
-) -> Result<DiscreteStep<T, N>, Error> {
+) -> Result<DiscreteStep<'static, T, N>, Error> {
     ensure_finite_result(&phi, Quantity::TransitionMatrix)?;
     let q_d = symmetrize(q_d);
     ensure_finite_result(&q_d, Quantity::ProcessNoise)?;
     let state = phi * x;
     ensure_finite_result(&state, Quantity::State)?;
-    Ok(DiscreteStep {
-        state,
-        transition_matrix: phi,
-        process_noise: q_d,
-    })
+    Ok(DiscreteStep::new(state, phi, q_d))
 }
 
 /// The first-order (Euler) discretization (SPEC.md §2, the notes' \[3\], \[27\]):
@@ -159,9 +155,9 @@ impl<T: Real> Discretizer<T> for FirstOrder {
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<T, N>, Error>
+    ) -> Result<DiscreteStep<'static, T, N>, Error>
     where
-        S: SystemModel<T, N, Domain = Continuous> + ?Sized,
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
     {
         let step = checked(step)?;
@@ -200,9 +196,9 @@ impl<T: Real> Discretizer<T> for Trapezoid {
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<T, N>, Error>
+    ) -> Result<DiscreteStep<'static, T, N>, Error>
     where
-        S: SystemModel<T, N, Domain = Continuous> + ?Sized,
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
     {
         let step = checked(step)?;
@@ -253,9 +249,9 @@ impl<T: Real> Discretizer<T> for VanLoan {
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<T, N>, Error>
+    ) -> Result<DiscreteStep<'static, T, N>, Error>
     where
-        S: SystemModel<T, N, Domain = Continuous> + ?Sized,
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
     {
         let step = checked(step)?;
@@ -390,9 +386,9 @@ impl<T: Real> Discretizer<T> for Method {
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<T, N>, Error>
+    ) -> Result<DiscreteStep<'static, T, N>, Error>
     where
-        S: SystemModel<T, N, Domain = Continuous> + ?Sized,
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
     {
         match self {
@@ -409,12 +405,16 @@ impl<T: Real> Discretizer<T> for Method {
 /// [`Discretized`] to compute $\Phi$ and $Q_d$ once.
 impl<T: Real, const N: usize, S, Q, D> ProcessModel<T, N> for (S, Q, D)
 where
-    S: SystemModel<T, N, Domain = Continuous>,
+    S: SystemJacobian<T, N, Domain = Continuous>,
     Q: NoiseModel<T, N, Domain = Continuous>,
     D: Discretizer<T>,
 {
     #[inline]
-    fn discrete_step(&self, x: &SVector<T, N>, step: Step<T>) -> Result<DiscreteStep<T, N>, Error> {
+    fn discrete_step(
+        &self,
+        x: &SVector<T, N>,
+        step: Step<T>,
+    ) -> Result<DiscreteStep<'_, T, N>, Error> {
         self.2.discretize(&self.0, &self.1, x, step)
     }
 }
@@ -433,7 +433,7 @@ where
 /// # Generic parameters
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
-/// - `S`: the continuous [`SystemModel`].
+/// - `S`: the continuous system, a [`SystemJacobian`].
 /// - `Q`: the continuous [`NoiseModel`].
 /// - `D`: the [`Discretizer`], by default the run-time [`Method`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -448,7 +448,7 @@ pub struct Discretized<T: Real, const N: usize, S, Q, D = Method> {
 
 impl<T: Real, const N: usize, S, Q, D> Discretized<T, N, S, Q, D>
 where
-    S: SystemModel<T, N, Domain = Continuous>,
+    S: SystemJacobian<T, N, Domain = Continuous>,
     Q: NoiseModel<T, N, Domain = Continuous>,
     D: Discretizer<T>,
 {
@@ -473,8 +473,8 @@ where
             noise,
             method,
             dt,
-            transition_matrix: d.transition_matrix,
-            process_noise: d.process_noise,
+            transition_matrix: d.transition_matrix.into_owned(),
+            process_noise: d.process_noise.into_owned(),
         })
     }
 
@@ -511,42 +511,28 @@ where
 
 impl<T: Real, const N: usize, S, Q, D> ProcessModel<T, N> for Discretized<T, N, S, Q, D>
 where
-    S: SystemModel<T, N, Domain = Continuous>,
+    S: SystemJacobian<T, N, Domain = Continuous>,
     Q: NoiseModel<T, N, Domain = Continuous>,
     D: Discretizer<T>,
 {
-    /// The stored $(\Phi \hat x, \Phi, Q_d)$ when `step.dt` equals [`dt`](Discretized::dt);
-    /// otherwise the discretizer's result for `step`.
+    /// The stored $(\Phi \hat x, \Phi, Q_d)$ when `step.dt` equals [`dt`](Discretized::dt),
+    /// lent (no copy); otherwise the discretizer's result for `step`.
     #[inline]
-    fn discrete_step(&self, x: &SVector<T, N>, step: Step<T>) -> Result<DiscreteStep<T, N>, Error> {
-        if step.dt == self.dt {
-            let state = self.transition_matrix * x;
-            ensure_finite_result(&state, Quantity::State)?;
-            Ok(DiscreteStep {
-                state,
-                transition_matrix: self.transition_matrix,
-                process_noise: self.process_noise,
-            })
-        } else {
-            self.method.discretize(&self.system, &self.noise, x, step)
-        }
-    }
-
-    /// Lends the stored $\Phi$ and $Q_d$ when `step.dt` equals [`dt`](Discretized::dt).
-    #[inline]
-    fn with_discrete_step<R>(
+    fn discrete_step(
         &self,
         x: &SVector<T, N>,
         step: Step<T>,
-        apply: impl FnOnce(&SVector<T, N>, &SMatrix<T, N, N>, &SMatrix<T, N, N>) -> R,
-    ) -> Result<R, Error> {
+    ) -> Result<DiscreteStep<'_, T, N>, Error> {
         if step.dt == self.dt {
             let state = self.transition_matrix * x;
             ensure_finite_result(&state, Quantity::State)?;
-            Ok(apply(&state, &self.transition_matrix, &self.process_noise))
+            Ok(DiscreteStep::lent(
+                state,
+                &self.transition_matrix,
+                &self.process_noise,
+            ))
         } else {
-            let d = self.method.discretize(&self.system, &self.noise, x, step)?;
-            Ok(apply(&d.state, &d.transition_matrix, &d.process_noise))
+            self.method.discretize(&self.system, &self.noise, x, step)
         }
     }
 }

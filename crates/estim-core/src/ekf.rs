@@ -8,12 +8,17 @@
 ///
 /// - predict: $\hat x^- = f(\hat x^+)$ from [`ProcessModel::discrete_step`](crate::ProcessModel)
 ///   (or [`SystemModel::dynamics`](crate::SystemModel)), and
-///   $P^- = \Phi P^+ \Phi^\mathsf{T} + Q_d$ with $\Phi = \partial f/\partial x$ at $\hat x^+$;
+///   $P^- = \Phi P^+ \Phi^\mathsf{T} + Q_d$ with $\Phi = \partial f/\partial x$ at $\hat x^+$
+///   ([`SystemJacobian`](crate::SystemJacobian));
 /// - update: $\nu = z - h(\hat x^-)$ from
 ///   [`MeasurementModel::measurement`](crate::MeasurementModel) (or its
 ///   [`residual`](crate::MeasurementModel::residual), for angles), and the Joseph-form update
 ///   of [`update_gaussian`](crate::update_gaussian) with $H = \partial h/\partial x$ at
-///   $\hat x^-$.
+///   $\hat x^-$ ([`MeasurementJacobian`](crate::MeasurementJacobian)).
+///
+/// A model implements what its mathematics has: $f$ and $h$ with $R$ (the model traits),
+/// and, for this filter, their Jacobians (the Jacobian traits). A Jacobian computed at $x$
+/// is returned owned (`.into()`); a constant one is lent ([`Lent::Borrowed`](crate::Lent)).
 ///
 /// For a linear model $f(x) = \Phi x$, $h(x) = Hx$ these are the Kalman filter's equations
 /// exactly (SPEC.md §3). The fixed-interval smoother [`rts_smooth_into`](crate::rts_smooth_into)
@@ -32,22 +37,28 @@
 ///     fn dynamics(&self, x: &SVector<f64, 2>, _: Step<f64>) -> SVector<f64, 2> {
 ///         Vector2::new(0.9 * x[0], x[1] + x[0] * x[0])
 ///     }
-///     fn jacobian(&self, x: &SVector<f64, 2>, _: Step<f64>) -> SMatrix<f64, 2, 2> {
-///         Matrix2::new(0.9, 0.0, 2.0 * x[0], 1.0)
+/// }
+/// impl SystemJacobian<f64, 2> for Quadratic {
+///     fn jacobian(&self, x: &SVector<f64, 2>, _: Step<f64>) -> Lent<'_, SMatrix<f64, 2, 2>> {
+///         Matrix2::new(0.9, 0.0, 2.0 * x[0], 1.0).into()
 ///     }
 /// }
 ///
 /// /// A range-like measurement of the state: h(x) = √(x₁² + x₂²).
-/// struct Range;
+/// struct Range {
+///     r: Matrix1<f64>,
+/// }
 /// impl MeasurementModel<f64, 2, 1> for Range {
 ///     fn measurement(&self, x: &SVector<f64, 2>) -> SVector<f64, 1> {
 ///         Vector1::new(x.norm())
 ///     }
-///     fn jacobian(&self, x: &SVector<f64, 2>) -> SMatrix<f64, 1, 2> {
-///         RowVector2::new(x[0], x[1]) / x.norm()
+///     fn noise_covariance(&self) -> Lent<'_, SMatrix<f64, 1, 1>> {
+///         Lent::Borrowed(&self.r)
 ///     }
-///     fn noise_covariance(&self) -> SMatrix<f64, 1, 1> {
-///         Matrix1::new(0.01)
+/// }
+/// impl MeasurementJacobian<f64, 2, 1> for Range {
+///     fn jacobian(&self, x: &SVector<f64, 2>) -> Lent<'_, SMatrix<f64, 1, 2>> {
+///         (RowVector2::new(x[0], x[1]) / x.norm()).into()
 ///     }
 /// }
 ///
@@ -57,7 +68,7 @@
 ///     KalmanFilter::new(Estimate::new(Vector2::new(1.0, 1.0), Matrix2::identity() * 0.1)?);
 /// for z in [1.9, 2.5, 3.0] {
 ///     ekf.predict(&process, 1.0)?;
-///     let innovation = ekf.update(&Range, &Vector1::new(z))?;
+///     let innovation = ekf.update(&Range { r: Matrix1::new(0.01) }, &Vector1::new(z))?;
 ///     assert!(innovation.nis.is_finite());
 /// }
 /// # Ok(()) }

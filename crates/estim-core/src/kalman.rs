@@ -1,8 +1,10 @@
 //! The Kalman filter of SPEC.md §3, in any covariance form of §6.
 
 use crate::covariance::{CovarianceFactor, CovarianceForm, Dense, FormKind, Joseph};
-use crate::linalg::{Ldlt, ensure_finite, ensure_noise_covariance, is_finite};
-use crate::{DiscreteStep, Error, Estimate, MeasurementModel, ProcessModel, Quantity, Real, Step};
+use crate::linalg::{Ldlt, ensure_finite, ensure_noise_covariance, is_finite, selected_states};
+use crate::{
+    DiscreteStep, Error, Estimate, Lent, MeasurementJacobian, ProcessModel, Quantity, Real, Step,
+};
 use nalgebra::{SMatrix, SVector};
 
 /// What an update tells about its measurement: the innovation, its covariance and the NIS
@@ -63,9 +65,9 @@ pub fn update_gaussian<T: Real, const N: usize, const M: usize>(
     let mut filter = prior;
     let lent = Linearized {
         residual: *residual,
-        h: Lent::Lent(h),
-        r: Lent::Lent(r),
-        selected: None,
+        h: Lent::Borrowed(h),
+        r: Lent::Borrowed(r),
+        selected: selected_states(h),
     };
     check_linearized(&lent)?;
     let innovation = filter.commit_update(&lent)?;
@@ -84,7 +86,7 @@ pub fn update_gaussian<T: Real, const N: usize, const M: usize>(
 /// - [`update`](Self::update): gain, estimate and covariance (steps 1–3).
 ///
 /// A step without a measurement is a predict alone. The time step may change from one
-/// predict to the next. With a nonlinear [`ProcessModel`] or [`MeasurementModel`] the same
+/// predict to the next. With a nonlinear [`ProcessModel`] or [`MeasurementJacobian`] the same
 /// two calls are the extended Kalman filter: the models supply $f$, $h$ and their Jacobians.
 ///
 /// The covariance form is a type: [`KalmanFilter::new`] makes the default [`Joseph`] form,
@@ -244,8 +246,8 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
 
     /// Projects ahead over `dt` (SPEC.md §3 step 4):
     /// $\hat x^- = f(\hat x^+)$, $P^- = \Phi P^+ \Phi^\mathsf{T} + Q_d$, in the form's way.
-    /// The model lends $\Phi$ and $Q_d$ through [`ProcessModel::with_discrete_step`], so a
-    /// model that stores them is not copied.
+    /// A model that stores $\Phi$ and $Q_d$ lends them ([`DiscreteStep::lent`]), so they are
+    /// not copied. It is [`predict_step`](Self::predict_step) with the step dropped: one path.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for a negative or non-finite `dt`;
@@ -261,12 +263,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         process: &P,
         dt: T,
     ) -> Result<(), Error> {
-        let (step, end) = self.step(dt)?;
-        let tail = process.diagonal_tail();
-        let x = self.state;
-        process.with_discrete_step(&x, step, |state, phi, q| {
-            self.commit_predict(state, phi, q, tail, end)
-        })?
+        self.predict_step(process, dt).map(|_| ())
     }
 
     /// As [`predict`](Self::predict), returning the [`DiscreteStep`] it applied
@@ -275,20 +272,14 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// # Errors
     /// As [`predict`](Self::predict); the filter is then unchanged.
     #[inline]
-    pub fn predict_step<P: ProcessModel<T, N> + ?Sized>(
+    pub fn predict_step<'p, P: ProcessModel<T, N> + ?Sized>(
         &mut self,
-        process: &P,
+        process: &'p P,
         dt: T,
-    ) -> Result<DiscreteStep<T, N>, Error> {
+    ) -> Result<DiscreteStep<'p, T, N>, Error> {
         let (step, end) = self.step(dt)?;
         let d = process.discrete_step(&self.state, step)?;
-        self.commit_predict(
-            &d.state,
-            &d.transition_matrix,
-            &d.process_noise,
-            process.diagonal_tail(),
-            end,
-        )?;
+        self.commit_predict(&d.state, &d.transition_matrix, &d.process_noise, end)?;
         Ok(d)
     }
 
@@ -313,12 +304,11 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         state: &SVector<T, N>,
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
-        tail: usize,
         end: T,
     ) -> Result<(), Error> {
         // Q_d is checked by the form, once per distinct Q_d (with its factorization).
         ensure_finite(phi, Quantity::TransitionMatrix)?;
-        self.factor.predict(state, phi, q, tail)?;
+        self.factor.predict(state, phi, q)?;
         self.state = *state;
         self.time = end;
         Ok(())
@@ -336,7 +326,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         z: &SVector<T, M>,
     ) -> Result<Innovation<T, M>, Error>
     where
-        H: MeasurementModel<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M> + ?Sized,
     {
         let lin = self.linearize(model, Some(z))?;
         let covariance = self.factor.innovation_covariance(&lin.h, &lin.r);
@@ -362,7 +352,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// cannot be factorized.
     pub fn gain<H, const M: usize>(&self, model: &H) -> Result<SMatrix<T, N, M>, Error>
     where
-        H: MeasurementModel<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M> + ?Sized,
     {
         let lin = self.linearize(model, None)?;
         let s = self.factor.innovation_covariance(&lin.h, &lin.r);
@@ -385,7 +375,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         z: &SVector<T, M>,
     ) -> Result<Innovation<T, M>, Error>
     where
-        H: MeasurementModel<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M> + ?Sized,
     {
         let lin = self.linearize(model, Some(z))?;
         self.commit_update(&lin)
@@ -403,7 +393,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         z: &SVector<T, M>,
     ) -> Result<Posterior<T, N, M>, Error>
     where
-        H: MeasurementModel<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M> + ?Sized,
     {
         let lin = self.linearize(model, Some(z))?;
         let mut next = *self;
@@ -425,7 +415,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         z: Option<&SVector<T, M>>,
     ) -> Result<Linearized<'m, T, N, M>, Error>
     where
-        H: MeasurementModel<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M> + ?Sized,
     {
         let x = &self.state;
         let residual = match z {
@@ -437,17 +427,13 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
             }
             None => SVector::zeros(),
         };
+        let h = model.jacobian(x);
+        let selected = selected_states(&h);
         let lin = Linearized {
             residual,
-            h: match model.constant_jacobian() {
-                Some(h) => Lent::Lent(h),
-                None => Lent::Owned(model.jacobian(x)),
-            },
-            r: match model.constant_noise_covariance() {
-                Some(r) => Lent::Lent(r),
-                None => Lent::Owned(model.noise_covariance()),
-            },
-            selected: model.selected_states(),
+            h,
+            r: model.noise_covariance(),
+            selected,
         };
         check_linearized(&lin)?;
         Ok(lin)
@@ -460,8 +446,13 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         &mut self,
         lin: &Linearized<'_, T, N, M>,
     ) -> Result<Innovation<T, M>, Error> {
-        self.factor
-            .update(&mut self.state, &lin.residual, &lin.h, lin.selected, &lin.r)
+        self.factor.update(
+            &mut self.state,
+            &lin.residual,
+            &lin.h,
+            lin.selected.as_ref(),
+            &lin.r,
+        )
     }
 }
 
@@ -471,28 +462,9 @@ struct Linearized<'m, T: Real, const N: usize, const M: usize> {
     residual: SVector<T, M>,
     h: Lent<'m, SMatrix<T, M, N>>,
     r: Lent<'m, SMatrix<T, M, M>>,
-    selected: Option<&'m [usize; M]>,
+    selected: Option<[usize; M]>,
 }
 
-/// A matrix lent by a model that stores it, or computed for this step.
-enum Lent<'m, A> {
-    Lent(&'m A),
-    Owned(A),
-}
-
-impl<A> core::ops::Deref for Lent<'_, A> {
-    type Target = A;
-    #[inline(always)]
-    fn deref(&self) -> &A {
-        match self {
-            Lent::Lent(a) => a,
-            Lent::Owned(a) => a,
-        }
-    }
-}
-
-/// The checks of a prepared measurement: the residual and $H$ finite, $R$ a noise
-/// covariance, the selected states in range.
 #[inline(always)]
 fn check_linearized<T: Real, const N: usize, const M: usize>(
     lin: &Linearized<'_, T, N, M>,
@@ -506,11 +478,6 @@ fn check_linearized<T: Real, const N: usize, const M: usize>(
     }
     ensure_finite(&*lin.h, Quantity::MeasurementMatrix)?;
     ensure_noise_covariance(&*lin.r, Quantity::MeasurementNoise)?;
-    if let Some(states) = lin.selected
-        && states.iter().any(|&k| k >= N)
-    {
-        return Err(selector_refusal(states));
-    }
     Ok(())
 }
 
@@ -522,18 +489,4 @@ fn gain_of<T: Real, const N: usize, const M: usize>(
 ) -> Result<SMatrix<T, N, M>, Error> {
     let factor = Ldlt::new(s, Quantity::InnovationCovariance)?;
     Ok(factor.solve_right(&(p * h.transpose())))
-}
-
-/// The error for a selector naming a state that does not exist (a user's
-/// [`MeasurementModel::selected_states`]; [`LinearMeasurement`](crate::LinearMeasurement)
-/// validates its own).
-#[cold]
-#[inline(never)]
-fn selector_refusal<const M: usize>(states: &[usize; M]) -> Error {
-    let bad = states.iter().copied().max().unwrap_or(0);
-    Error::InvalidParameter {
-        name: "selected state",
-        value: bad as f64,
-        requirement: "an index below the state dimension N",
-    }
 }

@@ -16,15 +16,26 @@
 //! $$x_{k+1} = f(x_k) + w_k,\qquad w_k \sim \mathcal N(0, Q_k),\qquad
 //!   z_k = h(x_k) + v_k,\qquad v_k \sim \mathcal N(0, R_k)$$
 //! (SPEC.md §1). A linear model is the special case $f(x) = \Phi x$, $h(x) = H x$, whose
-//! Jacobians are its matrices. The traits:
+//! Jacobians are its matrices. The traits say what a model is; a model implements only
+//! what its mathematics has:
 //!
-//! - [`SystemModel`]: the dynamics, continuous ($\dot x = F x$) or discrete
-//!   ($x_{k+1} = \Phi x_k$), selected by its [`TimeDomain`];
+//! - [`SystemModel`]: the dynamics $f$, continuous ($\dot x = f(x, t)$) or discrete
+//!   ($x_{k+1} = f(x_k)$), selected by its [`TimeDomain`];
 //! - [`NoiseModel`]: the process noise, a continuous intensity $G Q G^\mathsf{T}$ or a
 //!   discrete covariance $Q_d$;
-//! - [`MeasurementModel`]: $h(x)$, its Jacobian $H$, and the measurement noise $R$;
+//! - [`MeasurementModel`]: $h(x)$, the measurement noise $R$ and the residual;
+//! - [`SystemJacobian`] and [`MeasurementJacobian`]: $\partial f/\partial x$ and
+//!   $\partial h/\partial x$, for the filters that linearize (the Kalman filter, the EKF,
+//!   the discretizers) and no others;
 //! - [`ProcessModel`]: what one predict needs, $(f(\hat x), \Phi, Q_d)$, implemented for every
-//!   discrete `(SystemModel, NoiseModel)` pair.
+//!   discrete `(SystemJacobian, NoiseModel)` pair and for continuous models with a
+//!   discretizer.
+//!
+//! A matrix a model stores is lent to the filter ([`Lent::Borrowed`]), one computed for the
+//! call is handed over ([`Lent::Owned`]); nothing else is declared. Structure is found in
+//! the matrices themselves: an $H$ made of rows of the identity is gathered instead of
+//! multiplied, last rows of $\Phi$ that are zero off the diagonal (Gauss–Markov states) are
+//! skipped — each with the same result to the bit as the dense products.
 //!
 //! ## Failure is a value
 //!
@@ -35,8 +46,9 @@
 //!
 //! ## Reading the update path
 //!
-//! [`KalmanFilter::update`] (kalman.rs) prepares the measurement once — residual, $H$ and
-//! $R$ lent or computed, every input checked — and hands it to the form's
+//! [`KalmanFilter::update`] (kalman.rs) prepares the measurement once (`linearize`:
+//! residual, $H$ and $R$ lent or computed, every input checked; the same preparation serves
+//! `innovation`, `gain` and `posterior`) and hands it to the form's
 //! [`CovarianceFactor`] (covariance/joseph.rs, ud.rs, sqrt.rs), which computes the new state
 //! and factor and ends in one place: accept (commit) or refuse (nothing written).
 //! [`reference`](mod@reference) is the same filter written as the textbook writes it; the property tests
@@ -88,8 +100,8 @@ pub use expm::{BlockUpperTriangular, expm, expm_block_upper_triangular};
 pub use kalman::{Innovation, KalmanFilter, Posterior, update_gaussian};
 pub use model::{
     Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
-    DiscreteNoise, DiscreteStep, LinearMeasurement, MeasurementModel, NoiseModel, ProcessModel,
-    Step, SystemModel, TimeDomain,
+    DiscreteNoise, DiscreteStep, Lent, LinearMeasurement, MeasurementJacobian, MeasurementModel,
+    NoiseModel, ProcessModel, Step, SystemJacobian, SystemModel, TimeDomain,
 };
 pub use scalar::Real;
 pub use smoother::{FilterRecord, rts_smooth_into, rts_step};
@@ -100,8 +112,9 @@ pub use smoother::{ForwardPass, rts_smooth};
 pub mod prelude {
     pub use crate::{
         Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
-        DiscreteNoise, DiscreteStep, Error, Estimate, Innovation, KalmanFilter, LinearMeasurement,
-        MeasurementModel, NoiseModel, Posterior, ProcessModel, Real, Step, SystemModel,
+        DiscreteNoise, DiscreteStep, Error, Estimate, Innovation, KalmanFilter, Lent,
+        LinearMeasurement, MeasurementJacobian, MeasurementModel, NoiseModel, Posterior,
+        ProcessModel, Real, Step, SystemJacobian, SystemModel,
     };
     pub use crate::{CovarianceForm, FormKind, Joseph, SquareRoot, Ud};
     pub use crate::{Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan};

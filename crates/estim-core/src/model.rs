@@ -81,18 +81,84 @@ impl<T: Real> Step<T> {
     }
 }
 
-/// The dynamics of an `N`-state system.
+/// A matrix a model hands to a filter: lent by reference when the model stores it (a
+/// linear model's $\Phi$, $H$, $Q_d$, $R$), owned when it is computed for the call (the
+/// Jacobian of a nonlinear model at $x$).
+///
+/// What a model returns decides, with no further declaration, whether a filter reads the
+/// matrix where it is stored or copies it: a time-invariant model lends and costs no copy
+/// per step. A filter reads it through [`Deref`](core::ops::Deref) either way.
+///
+/// ```
+/// use estim_core::Lent;
+/// use nalgebra::Matrix2;
+/// let stored = Matrix2::new(1.0, 0.1, 0.0, 1.0);
+/// let lent: Lent<'_, Matrix2<f64>> = Lent::Borrowed(&stored);
+/// let owned: Lent<'_, Matrix2<f64>> = (stored * 2.0).into();
+/// assert_eq!(*lent * 2.0, *owned);
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub enum Lent<'a, A> {
+    /// Stored by the model, lent for the call.
+    Borrowed(&'a A),
+    /// Computed for the call.
+    Owned(A),
+}
+
+impl<A: Copy> Lent<'_, A> {
+    /// The value itself (a copy when borrowed).
+    #[inline]
+    pub fn into_owned(self) -> A {
+        match self {
+            Lent::Borrowed(a) => *a,
+            Lent::Owned(a) => a,
+        }
+    }
+}
+
+impl<A> core::ops::Deref for Lent<'_, A> {
+    type Target = A;
+    #[inline(always)]
+    fn deref(&self) -> &A {
+        match self {
+            Lent::Borrowed(a) => a,
+            Lent::Owned(a) => a,
+        }
+    }
+}
+
+impl<A> From<A> for Lent<'_, A> {
+    #[inline]
+    fn from(a: A) -> Self {
+        Lent::Owned(a)
+    }
+}
+
+impl<'a, A> From<&'a A> for Lent<'a, A> {
+    #[inline]
+    fn from(a: &'a A) -> Self {
+        Lent::Borrowed(a)
+    }
+}
+
+/// Two lent matrices are equal when their values are, however each is held.
+impl<A: PartialEq> PartialEq for Lent<'_, A> {
+    #[inline]
+    fn eq(&self, other: &Self) -> bool {
+        **self == **other
+    }
+}
+
+/// The dynamics of an `N`-state system: $f$.
 ///
 /// - Discrete ([`Discrete`]): [`dynamics`](Self::dynamics) is the transition
-///   $x(t + dt) = f(x(t))$ and [`jacobian`](Self::jacobian) is
-///   $\Phi = \partial f / \partial x$.
+///   $x(t + dt) = f(x(t))$.
 /// - Continuous ([`Continuous`]): [`dynamics`](Self::dynamics) is the derivative
-///   $\dot x = f(x, t)$ and [`jacobian`](Self::jacobian) is $F = \partial f/\partial x$,
-///   evaluated at `step.t` (a discretizer may evaluate it elsewhere in the step).
+///   $\dot x = f(x, t)$.
 ///
-/// A linear model is the case whose Jacobian is its matrix: [`DiscreteLinearSystem`]
-/// ($\Phi$) and [`ContinuousLinearSystem`] ($F$). A nonlinear model (for the EKF) supplies
-/// its function and Jacobian.
+/// That is all a system *is*. The filters that linearize (the Kalman filter and the EKF,
+/// the discretizers) also need its Jacobian, [`SystemJacobian`]; a filter that only
+/// propagates points through $f$ needs nothing more.
 ///
 /// # Generic parameters
 /// - `T`: the scalar.
@@ -104,31 +170,22 @@ pub trait SystemModel<T: Real, const N: usize> {
     /// $f(x)$: the state at the end of `step` (discrete) or $\dot x$ at `step.t`
     /// (continuous).
     fn dynamics(&self, x: &SVector<T, N>, step: Step<T>) -> SVector<T, N>;
+}
 
+/// The Jacobian of a [`SystemModel`], for the filters that linearize: $\Phi = \partial f /
+/// \partial x$ (discrete) or $F = \partial f/\partial x$ (continuous, evaluated at
+/// `step.t`; a discretizer may evaluate it elsewhere in the step).
+///
+/// A linear model is the case whose Jacobian is its matrix: [`DiscreteLinearSystem`]
+/// ($\Phi$) and [`ContinuousLinearSystem`] ($F$) lend it ([`Lent::Borrowed`]); a nonlinear
+/// model returns the matrix it computes at `x` ([`Lent::Owned`], or `.into()`).
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `N`: the state dimension.
+pub trait SystemJacobian<T: Real, const N: usize>: SystemModel<T, N> {
     /// $\partial f/\partial x$ at `x`: $\Phi$ (discrete) or $F$ (continuous).
-    fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> SMatrix<T, N, N>;
-
-    /// The Jacobian of a linear time-invariant model ($\Phi$ or $F$), lent by reference so
-    /// that a filter reads it where it is stored instead of copying it every step; `None`
-    /// (the default) for any other model. When `Some(A)`, [`jacobian`](Self::jacobian)
-    /// must return `A` at every `x` and `step`.
-    #[inline]
-    fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
-        None
-    }
-
-    /// The number $d$ of last rows of $\Phi$ that are zero off the diagonal
-    /// ($\Phi_{ik} = 0$ for $i \ge N - d$, $k \ne i$): the first-order Gauss–Markov states
-    /// of an aided-INS error model or of a coloured-noise augmentation, each driven only by
-    /// itself. A filter's predict then skips the products of those rows and columns that
-    /// only add exact zeros (same result, less work; from n = 9 up). 0, the default, declares
-    /// nothing. A model that declares $d$ must return such a Jacobian at every `x` and
-    /// `step`; for a [`Continuous`] model it has no use. [`DiscreteLinearSystem`] finds its
-    /// own tail when it is made.
-    #[inline]
-    fn diagonal_tail(&self) -> usize {
-        0
-    }
+    fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>>;
 }
 
 /// The process noise of an `N`-state system.
@@ -145,23 +202,52 @@ pub trait NoiseModel<T: Real, const N: usize> {
     /// [`Discrete`] or [`Continuous`].
     type Domain: TimeDomain;
 
-    /// $Q_d$ (discrete) or $G Q G^\mathsf{T}$ (continuous); symmetric positive semi-definite.
-    fn covariance(&self, step: Step<T>) -> SMatrix<T, N, N>;
-
-    /// A covariance that does not depend on the step, lent by reference (see
-    /// [`SystemModel::constant_jacobian`]); `None` by default. When `Some(Q)`,
-    /// [`covariance`](Self::covariance) must return `Q` for every step.
-    #[inline]
-    fn constant_covariance(&self) -> Option<&SMatrix<T, N, N>> {
-        None
-    }
+    /// $Q_d$ (discrete) or $G Q G^\mathsf{T}$ (continuous); symmetric positive
+    /// semi-definite. Lent when stored ([`DiscreteNoise`], [`ContinuousNoise`]).
+    fn covariance(&self, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>>;
 }
 
 /// A measurement $z = h(x) + v$, $v \sim \mathcal N(0, R)$, of an `N`-state system with `M`
-/// components (SPEC.md §1 eq. \[5\], \[7\]).
+/// components (SPEC.md §1 eq. \[5\], \[7\]): $h$, $R$ and the residual.
 ///
-/// A linear measurement is the case $h(x) = Hx$ whose Jacobian is $H$
-/// ([`LinearMeasurement`]).
+/// That is all a measurement *is*; the filters that linearize need its Jacobian too
+/// ([`MeasurementJacobian`]), a filter that propagates points through $h$ does not. A
+/// linear measurement is the case $h(x) = Hx$ ([`LinearMeasurement`]).
+///
+/// A model with no Jacobian, usable wherever only $h$ and $R$ are needed (the truth
+/// simulator of `estim-consistency`, the sigma-point filters):
+///
+/// ```
+/// use estim_core::{Lent, MeasurementModel};
+/// use nalgebra::{Matrix2, Vector2, Vector4};
+///
+/// /// Range and bearing to a target at (x, y) from the origin; state (x, y, vx, vy).
+/// struct RangeBearing {
+///     r: Matrix2<f64>,
+/// }
+///
+/// impl MeasurementModel<f64, 4, 2> for RangeBearing {
+///     fn measurement(&self, x: &Vector4<f64>) -> Vector2<f64> {
+///         Vector2::new(x[0].hypot(x[1]), x[1].atan2(x[0]))
+///     }
+///     fn noise_covariance(&self) -> Lent<'_, Matrix2<f64>> {
+///         Lent::Borrowed(&self.r)
+///     }
+///     fn residual(&self, z: &Vector2<f64>, predicted: &Vector2<f64>) -> Vector2<f64> {
+///         // The bearing wraps to (−π, π].
+///         let mut nu = z - predicted;
+///         nu[1] = (nu[1] + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+///             - std::f64::consts::PI;
+///         nu
+///     }
+/// }
+///
+/// let radar = RangeBearing { r: Matrix2::new(25.0, 0.0, 0.0, 1e-4) };
+/// let z = radar.measurement(&Vector4::new(300.0, 400.0, 0.0, 0.0));
+/// assert!((z[0] - 500.0).abs() < 1e-12);
+/// let nu = radar.residual(&Vector2::new(500.0, -3.1), &Vector2::new(500.0, 3.1));
+/// assert!((nu[1] - (2.0 * std::f64::consts::PI - 6.2)).abs() < 1e-12);
+/// ```
 ///
 /// # Generic parameters
 /// - `T`: the scalar.
@@ -171,37 +257,9 @@ pub trait MeasurementModel<T: Real, const N: usize, const M: usize> {
     /// The noise-free measurement $h(x)$.
     fn measurement(&self, x: &SVector<T, N>) -> SVector<T, M>;
 
-    /// The Jacobian $H = \partial h / \partial x$ at `x`.
-    fn jacobian(&self, x: &SVector<T, N>) -> SMatrix<T, M, N>;
-
-    /// The measurement-noise covariance $R$ (symmetric positive semi-definite).
-    fn noise_covariance(&self) -> SMatrix<T, M, M>;
-
-    /// The $H$ of a linear measurement, lent by reference so that an update reads it where
-    /// it is stored (see [`SystemModel::constant_jacobian`]); `None` by default. When
-    /// `Some(H)`, [`jacobian`](Self::jacobian) must return `H` at every `x`.
-    #[inline]
-    fn constant_jacobian(&self) -> Option<&SMatrix<T, M, N>> {
-        None
-    }
-
-    /// [`noise_covariance`](Self::noise_covariance) lent by reference when it is stored;
-    /// `None` by default. When `Some(R)`, `noise_covariance` must return `R`.
-    #[inline]
-    fn constant_noise_covariance(&self) -> Option<&SMatrix<T, M, M>> {
-        None
-    }
-
-    /// The states a *selector* measurement measures directly: `Some(states)` declares
-    /// that $H$ is the rows `states` of the identity ($z_j = x_{s_j} + v_j$ with $s$ = `states`),
-    /// so that an update gathers $U = P H^\mathsf{T}$ (columns of $P$) and
-    /// $S = H U + R$ instead of multiplying by $H$ — the same numbers for fewer operations.
-    /// `None` (the default) for any other $H$. When `Some`, [`jacobian`](Self::jacobian)
-    /// must return that $H$ at every `x`.
-    #[inline]
-    fn selected_states(&self) -> Option<&[usize; M]> {
-        None
-    }
+    /// The measurement-noise covariance $R$ (symmetric positive semi-definite), lent when
+    /// stored.
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<T, M, M>>;
 
     /// The residual $\nu = z - h(x)$. Override for measurements on a manifold (an angle
     /// wrapped to $(-\pi, \pi]$, for instance).
@@ -211,126 +269,166 @@ pub trait MeasurementModel<T: Real, const N: usize, const M: usize> {
     }
 }
 
+/// The Jacobian $H = \partial h / \partial x$ of a [`MeasurementModel`], for the filters
+/// that linearize ([`KalmanFilter`](crate::KalmanFilter), which is the EKF with a
+/// nonlinear $h$).
+///
+/// A filter recognizes the structure of the $H$ it is handed, with nothing declared: an
+/// $H$ whose rows are rows of the identity (a position fix) is gathered from $P$ instead
+/// of multiplied, with the same result to the bit. [`LinearMeasurement`] lends its $H$.
+///
+/// ```
+/// use estim_core::{Estimate, KalmanFilter, Lent, MeasurementJacobian, MeasurementModel};
+/// use nalgebra::{Matrix1, Matrix2, RowVector2, Vector1, Vector2};
+///
+/// /// The range to a beacon at height 100 m above the track; state (position, velocity).
+/// struct SlantRange {
+///     r: Matrix1<f64>,
+/// }
+///
+/// impl MeasurementModel<f64, 2, 1> for SlantRange {
+///     fn measurement(&self, x: &Vector2<f64>) -> Vector1<f64> {
+///         Vector1::new(x[0].hypot(100.0))
+///     }
+///     fn noise_covariance(&self) -> Lent<'_, Matrix1<f64>> {
+///         Lent::Borrowed(&self.r)
+///     }
+/// }
+///
+/// impl MeasurementJacobian<f64, 2, 1> for SlantRange {
+///     fn jacobian(&self, x: &Vector2<f64>) -> Lent<'_, RowVector2<f64>> {
+///         RowVector2::new(x[0] / x[0].hypot(100.0), 0.0).into()
+///     }
+/// }
+///
+/// # fn main() -> Result<(), estim_core::Error> {
+/// let mut ekf = KalmanFilter::new(Estimate::new(
+///     Vector2::new(90.0, 1.0),
+///     Matrix2::new(400.0, 0.0, 0.0, 1.0),
+/// )?);
+/// let sensor = SlantRange { r: Matrix1::new(1.0) };
+/// let innovation = ekf.update(&sensor, &Vector1::new(141.4))?;
+/// assert!(innovation.nis >= 0.0);
+/// assert!(ekf.covariance()[(0, 0)] < 400.0);
+/// # Ok(())
+/// # }
+/// ```
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `N`: the state dimension.
+/// - `M`: the measurement dimension.
+pub trait MeasurementJacobian<T: Real, const N: usize, const M: usize>:
+    MeasurementModel<T, N, M>
+{
+    /// $H$ at `x`: lent when constant, owned when computed at `x`.
+    fn jacobian(&self, x: &SVector<T, N>) -> Lent<'_, SMatrix<T, M, N>>;
+}
+
 /// What one predict of a filter consumes: the propagated mean $f(\hat x)$, the transition
-/// matrix $\Phi$ and the discrete process noise $Q_d$ of the step.
+/// matrix $\Phi$ and the discrete process noise $Q_d$ of the step, each matrix lent by the
+/// model that stores it or owned when computed for the step.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DiscreteStep<T: Real, const N: usize> {
+pub struct DiscreteStep<'a, T: Real, const N: usize> {
     /// $f(\hat x)$, the propagated mean ($\Phi \hat x$ for a linear model).
     pub state: SVector<T, N>,
     /// $\Phi$.
-    pub transition_matrix: SMatrix<T, N, N>,
+    pub transition_matrix: Lent<'a, SMatrix<T, N, N>>,
     /// $Q_d$.
-    pub process_noise: SMatrix<T, N, N>,
+    pub process_noise: Lent<'a, SMatrix<T, N, N>>,
 }
 
-/// A process model: dynamics plus process noise, as one discrete step.
+impl<'a, T: Real, const N: usize> DiscreteStep<'a, T, N> {
+    /// A step whose $\Phi$ and $Q_d$ were computed for it.
+    #[inline]
+    pub fn new(
+        state: SVector<T, N>,
+        transition_matrix: SMatrix<T, N, N>,
+        process_noise: SMatrix<T, N, N>,
+    ) -> Self {
+        Self {
+            state,
+            transition_matrix: Lent::Owned(transition_matrix),
+            process_noise: Lent::Owned(process_noise),
+        }
+    }
+
+    /// A step whose $\Phi$ and $Q_d$ are stored by the model and lent.
+    #[inline]
+    pub fn lent(
+        state: SVector<T, N>,
+        transition_matrix: &'a SMatrix<T, N, N>,
+        process_noise: &'a SMatrix<T, N, N>,
+    ) -> Self {
+        Self {
+            state,
+            transition_matrix: Lent::Borrowed(transition_matrix),
+            process_noise: Lent::Borrowed(process_noise),
+        }
+    }
+
+    /// The same step owning its matrices (copies of lent ones), free of the model's borrow.
+    #[inline]
+    pub fn into_owned(self) -> DiscreteStep<'static, T, N> {
+        DiscreteStep::new(
+            self.state,
+            self.transition_matrix.into_owned(),
+            self.process_noise.into_owned(),
+        )
+    }
+}
+
+/// A process model: dynamics plus process noise, as one discrete step
+/// $(f(\hat x), \Phi, Q_d)$ — what the Kalman filter's predict consumes.
 ///
-/// Implemented for every pair `(S, Q)` of a discrete [`SystemModel`] and a discrete
-/// [`NoiseModel`] (by value or by reference). A continuous model becomes one through a
-/// discretizer (SPEC.md §2). Implement it directly when $\Phi$ and $Q_d$ are cheapest
-/// computed together.
+/// Implemented for every pair `(S, Q)` of a discrete [`SystemJacobian`] and a discrete
+/// [`NoiseModel`] (by value or by reference), for a continuous model with a discretizer
+/// (the triple `(S, Q, D)` and [`Discretized`](crate::Discretized), SPEC.md §2).
+/// Implement it directly when $\Phi$ and $Q_d$ are cheapest computed together.
 ///
 /// # Generic parameters
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
 pub trait ProcessModel<T: Real, const N: usize> {
-    /// $(f(\hat x), \Phi, Q_d)$ for `step`, linearized at `x`.
+    /// $(f(\hat x), \Phi, Q_d)$ for `step`, linearized at `x`; a model that stores $\Phi$
+    /// and $Q_d$ lends them ([`DiscreteStep::lent`]).
     ///
     /// # Errors
     /// Whatever the model refuses (a discretizer that cannot handle `step.dt`, say).
-    fn discrete_step(&self, x: &SVector<T, N>, step: Step<T>) -> Result<DiscreteStep<T, N>, Error>;
-
-    /// Hands the step's $f(\hat x)$, $\Phi$ and $Q_d$ to `apply` by reference and returns
-    /// its result: what [`KalmanFilter::predict`](crate::KalmanFilter::predict) calls.
-    ///
-    /// The default is [`discrete_step`](Self::discrete_step) followed by `apply`. Models
-    /// that hold $\Phi$ and $Q_d$ (a discrete pair, [`Discretized`](crate::Discretized))
-    /// override it to lend their own matrices, so that a predict copies no $N \times N$
-    /// matrix. An override must hand over exactly what `discrete_step` returns, and call
-    /// `apply` once, after anything that can fail: `apply` commits the predict, so an error
-    /// after it would leave the filter changed.
-    ///
-    /// # Errors
-    /// As [`discrete_step`](Self::discrete_step).
-    #[inline]
-    fn with_discrete_step<R>(
+    fn discrete_step(
         &self,
         x: &SVector<T, N>,
         step: Step<T>,
-        apply: impl FnOnce(&SVector<T, N>, &SMatrix<T, N, N>, &SMatrix<T, N, N>) -> R,
-    ) -> Result<R, Error> {
-        let d = self.discrete_step(x, step)?;
-        Ok(apply(&d.state, &d.transition_matrix, &d.process_noise))
-    }
-
-    /// The number of last rows of every $\Phi$ this model hands to
-    /// [`with_discrete_step`](Self::with_discrete_step)'s `apply` and returns from
-    /// [`discrete_step`](Self::discrete_step) that are zero off the diagonal (see
-    /// [`SystemModel::diagonal_tail`]); 0, the default, declares nothing. A discrete pair
-    /// `(S, Q)` declares its system's.
-    #[inline]
-    fn diagonal_tail(&self) -> usize {
-        0
-    }
+    ) -> Result<DiscreteStep<'_, T, N>, Error>;
 }
 
 impl<T: Real, const N: usize, S, Q> ProcessModel<T, N> for (S, Q)
 where
-    S: SystemModel<T, N, Domain = Discrete>,
+    S: SystemJacobian<T, N, Domain = Discrete>,
     Q: NoiseModel<T, N, Domain = Discrete>,
 {
     #[inline]
-    fn discrete_step(&self, x: &SVector<T, N>, step: Step<T>) -> Result<DiscreteStep<T, N>, Error> {
+    fn discrete_step(
+        &self,
+        x: &SVector<T, N>,
+        step: Step<T>,
+    ) -> Result<DiscreteStep<'_, T, N>, Error> {
         Ok(DiscreteStep {
             state: self.0.dynamics(x, step),
             transition_matrix: self.0.jacobian(x, step),
             process_noise: self.1.covariance(step),
         })
     }
-
-    #[inline]
-    fn with_discrete_step<R>(
-        &self,
-        x: &SVector<T, N>,
-        step: Step<T>,
-        apply: impl FnOnce(&SVector<T, N>, &SMatrix<T, N, N>, &SMatrix<T, N, N>) -> R,
-    ) -> Result<R, Error> {
-        let state = self.0.dynamics(x, step);
-        Ok(
-            match (self.0.constant_jacobian(), self.1.constant_covariance()) {
-                (Some(phi), Some(q)) => apply(&state, phi, q),
-                (Some(phi), None) => apply(&state, phi, &self.1.covariance(step)),
-                (None, Some(q)) => apply(&state, &self.0.jacobian(x, step), q),
-                (None, None) => apply(&state, &self.0.jacobian(x, step), &self.1.covariance(step)),
-            },
-        )
-    }
-
-    #[inline]
-    fn diagonal_tail(&self) -> usize {
-        self.0.diagonal_tail()
-    }
 }
 
 impl<T: Real, const N: usize, P: ProcessModel<T, N> + ?Sized> ProcessModel<T, N> for &P {
     #[inline]
-    fn discrete_step(&self, x: &SVector<T, N>, step: Step<T>) -> Result<DiscreteStep<T, N>, Error> {
-        (**self).discrete_step(x, step)
-    }
-
-    #[inline]
-    fn with_discrete_step<R>(
+    fn discrete_step(
         &self,
         x: &SVector<T, N>,
         step: Step<T>,
-        apply: impl FnOnce(&SVector<T, N>, &SMatrix<T, N, N>, &SMatrix<T, N, N>) -> R,
-    ) -> Result<R, Error> {
-        (**self).with_discrete_step(x, step, apply)
-    }
-
-    #[inline]
-    fn diagonal_tail(&self) -> usize {
-        (**self).diagonal_tail()
+    ) -> Result<DiscreteStep<'_, T, N>, Error> {
+        (**self).discrete_step(x, step)
     }
 }
 
@@ -340,29 +438,20 @@ impl<T: Real, const N: usize, S: SystemModel<T, N> + ?Sized> SystemModel<T, N> f
     fn dynamics(&self, x: &SVector<T, N>, step: Step<T>) -> SVector<T, N> {
         (**self).dynamics(x, step)
     }
+}
+
+impl<T: Real, const N: usize, S: SystemJacobian<T, N> + ?Sized> SystemJacobian<T, N> for &S {
     #[inline]
-    fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> SMatrix<T, N, N> {
+    fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
         (**self).jacobian(x, step)
-    }
-    #[inline]
-    fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
-        (**self).constant_jacobian()
-    }
-    #[inline]
-    fn diagonal_tail(&self) -> usize {
-        (**self).diagonal_tail()
     }
 }
 
 impl<T: Real, const N: usize, Q: NoiseModel<T, N> + ?Sized> NoiseModel<T, N> for &Q {
     type Domain = Q::Domain;
     #[inline]
-    fn covariance(&self, step: Step<T>) -> SMatrix<T, N, N> {
+    fn covariance(&self, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
         (**self).covariance(step)
-    }
-    #[inline]
-    fn constant_covariance(&self) -> Option<&SMatrix<T, N, N>> {
-        (**self).constant_covariance()
     }
 }
 
@@ -374,24 +463,8 @@ impl<T: Real, const N: usize, const M: usize, H: MeasurementModel<T, N, M> + ?Si
         (**self).measurement(x)
     }
     #[inline]
-    fn jacobian(&self, x: &SVector<T, N>) -> SMatrix<T, M, N> {
-        (**self).jacobian(x)
-    }
-    #[inline]
-    fn noise_covariance(&self) -> SMatrix<T, M, M> {
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<T, M, M>> {
         (**self).noise_covariance()
-    }
-    #[inline]
-    fn constant_jacobian(&self) -> Option<&SMatrix<T, M, N>> {
-        (**self).constant_jacobian()
-    }
-    #[inline]
-    fn constant_noise_covariance(&self) -> Option<&SMatrix<T, M, M>> {
-        (**self).constant_noise_covariance()
-    }
-    #[inline]
-    fn selected_states(&self) -> Option<&[usize; M]> {
-        (**self).selected_states()
     }
     #[inline]
     fn residual(&self, z: &SVector<T, M>, predicted: &SVector<T, M>) -> SVector<T, M> {
@@ -399,31 +472,31 @@ impl<T: Real, const N: usize, const M: usize, H: MeasurementModel<T, N, M> + ?Si
     }
 }
 
-/// A linear time-invariant discrete system $x_{k+1} = \Phi x_k$ (SPEC.md §1 eq. \[4\]).
-///
-/// It declares the rows of $\Phi$ that are zero off the diagonal at its end
-/// ([`SystemModel::diagonal_tail`]), found when it is made.
+impl<T: Real, const N: usize, const M: usize, H: MeasurementJacobian<T, N, M> + ?Sized>
+    MeasurementJacobian<T, N, M> for &H
+{
+    #[inline]
+    fn jacobian(&self, x: &SVector<T, N>) -> Lent<'_, SMatrix<T, M, N>> {
+        (**self).jacobian(x)
+    }
+}
+
+/// A linear time-invariant discrete system $x_{k+1} = \Phi x_k$ (SPEC.md §1 eq. \[4\]). It
+/// lends its $\Phi$ as its Jacobian.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DiscreteLinearSystem<T: Real, const N: usize> {
     phi: SMatrix<T, N, N>,
-    tail: usize,
 }
 
 impl<T: Real, const N: usize> DiscreteLinearSystem<T, N> {
-    /// A system with transition matrix $\Phi$. Its diagonal tail is the number of last rows
-    /// of $\Phi$ whose off-diagonal entries are all exactly zero.
+    /// A system with transition matrix $\Phi$.
     ///
     /// # Errors
     /// [`Error::NonFinite`] if $\Phi$ has a non-finite entry.
     pub fn new(transition_matrix: SMatrix<T, N, N>) -> Result<Self, Error> {
         ensure_finite(&transition_matrix, Quantity::TransitionMatrix)?;
-        let tail = (0..N)
-            .rev()
-            .take_while(|&i| (0..N).all(|k| k == i || transition_matrix[(i, k)] == T::zero()))
-            .count();
         Ok(Self {
             phi: transition_matrix,
-            tail,
         })
     }
 
@@ -439,17 +512,12 @@ impl<T: Real, const N: usize> SystemModel<T, N> for DiscreteLinearSystem<T, N> {
     fn dynamics(&self, x: &SVector<T, N>, _step: Step<T>) -> SVector<T, N> {
         self.phi * x
     }
+}
+
+impl<T: Real, const N: usize> SystemJacobian<T, N> for DiscreteLinearSystem<T, N> {
     #[inline]
-    fn jacobian(&self, _x: &SVector<T, N>, _step: Step<T>) -> SMatrix<T, N, N> {
-        self.phi
-    }
-    #[inline]
-    fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
-        Some(&self.phi)
-    }
-    #[inline]
-    fn diagonal_tail(&self) -> usize {
-        self.tail
+    fn jacobian(&self, _x: &SVector<T, N>, _step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
+        Lent::Borrowed(&self.phi)
     }
 }
 
@@ -482,13 +550,12 @@ impl<T: Real, const N: usize> SystemModel<T, N> for ContinuousLinearSystem<T, N>
     fn dynamics(&self, x: &SVector<T, N>, _step: Step<T>) -> SVector<T, N> {
         self.f * x
     }
+}
+
+impl<T: Real, const N: usize> SystemJacobian<T, N> for ContinuousLinearSystem<T, N> {
     #[inline]
-    fn jacobian(&self, _x: &SVector<T, N>, _step: Step<T>) -> SMatrix<T, N, N> {
-        self.f
-    }
-    #[inline]
-    fn constant_jacobian(&self) -> Option<&SMatrix<T, N, N>> {
-        Some(&self.f)
+    fn jacobian(&self, _x: &SVector<T, N>, _step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
+        Lent::Borrowed(&self.f)
     }
 }
 
@@ -523,12 +590,8 @@ impl<T: Real, const N: usize> DiscreteNoise<T, N> {
 impl<T: Real, const N: usize> NoiseModel<T, N> for DiscreteNoise<T, N> {
     type Domain = Discrete;
     #[inline]
-    fn covariance(&self, _step: Step<T>) -> SMatrix<T, N, N> {
-        self.q_d
-    }
-    #[inline]
-    fn constant_covariance(&self) -> Option<&SMatrix<T, N, N>> {
-        Some(&self.q_d)
+    fn covariance(&self, _step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
+        Lent::Borrowed(&self.q_d)
     }
 }
 
@@ -591,12 +654,8 @@ impl<T: Real, const N: usize, const P: usize> ContinuousNoise<T, N, P> {
 impl<T: Real, const N: usize, const P: usize> NoiseModel<T, N> for ContinuousNoise<T, N, P> {
     type Domain = Continuous;
     #[inline]
-    fn covariance(&self, _step: Step<T>) -> SMatrix<T, N, N> {
-        self.gqgt
-    }
-    #[inline]
-    fn constant_covariance(&self) -> Option<&SMatrix<T, N, N>> {
-        Some(&self.gqgt)
+    fn covariance(&self, _step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
+        Lent::Borrowed(&self.gqgt)
     }
 }
 
@@ -605,7 +664,8 @@ impl<T: Real, const N: usize, const P: usize> NoiseModel<T, N> for ContinuousNoi
 pub struct LinearMeasurement<T: Real, const N: usize, const M: usize> {
     h: SMatrix<T, M, N>,
     r: SMatrix<T, M, M>,
-    /// The measured states when $H$ was declared a selector ([`LinearMeasurement::selecting`]).
+    /// The measured states when $H$ is a selector ([`LinearMeasurement::selecting`], or an
+    /// $H$ found to be one).
     selected: Option<[usize; M]>,
 }
 
@@ -628,19 +688,18 @@ impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
             Quantity::MeasurementNoise,
         )?;
         Ok(Self {
+            selected: crate::linalg::selected_states(&matrix),
             h: matrix,
             r,
-            selected: None,
         })
     }
 
     /// A measurement of the states `states` themselves (SPEC.md §1 eq. \[5\]),
     /// $z_j = x_{s_j} + v_j$ with $s$ = `states`: $H$ is the rows `states` of the identity (a position fix of a navigation filter, the
-    /// measured coordinates of a tracker). The filters use the structure
-    /// ([`MeasurementModel::selected_states`]): an update gathers $P H^\mathsf{T}$ and
-    /// $H P H^\mathsf{T}$ from $P$ instead of multiplying, and $h(\hat x)$ is a gather too;
-    /// the results, refusals included, equal those of [`new`](Self::new) with the same $H$
-    /// (the products only add exact zeros).
+    /// measured coordinates of a tracker). $h(\hat x)$ is then a gather; the filters
+    /// recognize such an $H$ whichever way it was made (an update gathers $P H^\mathsf{T}$
+    /// and $H P H^\mathsf{T}$ from $P$ instead of multiplying), so the results, refusals
+    /// included, equal those of [`new`](Self::new) with the same $H$.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for an index `≥ N`; as [`new`](Self::new) for $R$.
@@ -656,12 +715,11 @@ impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
             });
         }
         let matrix = SMatrix::from_fn(|j, k| if states[j] == k { T::one() } else { T::zero() });
-        let mut measurement = Self::new(matrix, noise_covariance)?;
-        measurement.selected = Some(states);
-        Ok(measurement)
+        Self::new(matrix, noise_covariance)
     }
 
-    /// The measured states when $H$ was declared a selector ([`selecting`](Self::selecting)).
+    /// The measured states when $H$ is a selector (rows of the identity, however it was
+    /// made): then $h(x)$ is a gather.
     pub fn selected(&self) -> Option<&[usize; M]> {
         self.selected.as_ref()
     }
@@ -689,23 +747,16 @@ impl<T: Real, const N: usize, const M: usize> MeasurementModel<T, N, M>
         }
     }
     #[inline]
-    fn jacobian(&self, _x: &SVector<T, N>) -> SMatrix<T, M, N> {
-        self.h
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<T, M, M>> {
+        Lent::Borrowed(&self.r)
     }
+}
+
+impl<T: Real, const N: usize, const M: usize> MeasurementJacobian<T, N, M>
+    for LinearMeasurement<T, N, M>
+{
     #[inline]
-    fn noise_covariance(&self) -> SMatrix<T, M, M> {
-        self.r
-    }
-    #[inline]
-    fn constant_jacobian(&self) -> Option<&SMatrix<T, M, N>> {
-        Some(&self.h)
-    }
-    #[inline]
-    fn constant_noise_covariance(&self) -> Option<&SMatrix<T, M, M>> {
-        Some(&self.r)
-    }
-    #[inline]
-    fn selected_states(&self) -> Option<&[usize; M]> {
-        self.selected.as_ref()
+    fn jacobian(&self, _x: &SVector<T, N>) -> Lent<'_, SMatrix<T, M, N>> {
+        Lent::Borrowed(&self.h)
     }
 }

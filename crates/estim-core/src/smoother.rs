@@ -2,7 +2,9 @@
 
 use crate::linalg::{Ldlt, ensure_finite_result, symmetrize};
 #[cfg(feature = "alloc")]
-use crate::{CovarianceForm, DiscreteStep, Joseph, KalmanFilter, MeasurementModel, ProcessModel};
+use crate::{
+    CovarianceForm, DiscreteStep, Joseph, KalmanFilter, MeasurementJacobian, ProcessModel,
+};
 use crate::{Error, Estimate, Quantity, Real};
 use nalgebra::SMatrix;
 #[cfg(feature = "alloc")]
@@ -198,8 +200,8 @@ impl<T: Real, const N: usize, F: CovarianceForm> ForwardPass<T, N, F> {
             time: self.filter.time(),
             predicted: e,
             filtered: e,
-            transition_matrix,
-            process_noise,
+            transition_matrix: transition_matrix.into_owned(),
+            process_noise: process_noise.into_owned(),
         };
         Ok(())
     }
@@ -214,7 +216,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> ForwardPass<T, N, F> {
         z: &SVector<T, M>,
     ) -> Result<crate::Innovation<T, M>, Error>
     where
-        H: MeasurementModel<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M> + ?Sized,
     {
         self.filter.update(model, z)
     }

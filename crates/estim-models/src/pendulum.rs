@@ -2,8 +2,8 @@
 
 use estim_core::params::positive;
 use estim_core::{
-    Continuous, ContinuousNoise, DiscreteStep, Discretizer, Error, MeasurementModel, ProcessModel,
-    Real, Step, SystemModel, VanLoan,
+    Continuous, ContinuousNoise, DiscreteStep, Discretizer, Error, Lent, MeasurementJacobian,
+    MeasurementModel, ProcessModel, Real, Step, SystemJacobian, SystemModel, VanLoan,
 };
 use nalgebra::{Matrix1, Matrix2, RowVector2, SMatrix, SVector, Vector1, Vector2};
 
@@ -72,18 +72,26 @@ impl<T: Real> SystemModel<T, 2> for Pendulum<T> {
     fn dynamics(&self, x: &SVector<T, 2>, _step: Step<T>) -> SVector<T, 2> {
         self.vector_field(x)
     }
-    fn jacobian(&self, x: &SVector<T, 2>, _step: Step<T>) -> SMatrix<T, 2, 2> {
+}
+
+impl<T: Real> SystemJacobian<T, 2> for Pendulum<T> {
+    fn jacobian(&self, x: &SVector<T, 2>, _step: Step<T>) -> Lent<'_, SMatrix<T, 2, 2>> {
         Matrix2::new(
             T::zero(),
             T::one(),
             -self.g_over_l * x[0].cos(),
             -self.damping,
         )
+        .into()
     }
 }
 
 impl<T: Real> ProcessModel<T, 2> for Pendulum<T> {
-    fn discrete_step(&self, x: &SVector<T, 2>, step: Step<T>) -> Result<DiscreteStep<T, 2>, Error> {
+    fn discrete_step(
+        &self,
+        x: &SVector<T, 2>,
+        step: Step<T>,
+    ) -> Result<DiscreteStep<'_, T, 2>, Error> {
         let linearized = VanLoan.discretize(self, &self.noise, x, step)?;
         Ok(DiscreteStep {
             state: self.rk4(x, step.dt),
@@ -119,10 +127,13 @@ impl<T: Real> MeasurementModel<T, 2, 1> for PendulumSensor<T> {
     fn measurement(&self, x: &SVector<T, 2>) -> SVector<T, 1> {
         Vector1::new(self.length * x[0].sin())
     }
-    fn jacobian(&self, x: &SVector<T, 2>) -> SMatrix<T, 1, 2> {
-        RowVector2::new(self.length * x[0].cos(), T::zero())
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<T, 1, 1>> {
+        Matrix1::new(self.variance).into()
     }
-    fn noise_covariance(&self) -> SMatrix<T, 1, 1> {
-        Matrix1::new(self.variance)
+}
+
+impl<T: Real> MeasurementJacobian<T, 2, 1> for PendulumSensor<T> {
+    fn jacobian(&self, x: &SVector<T, 2>) -> Lent<'_, SMatrix<T, 1, 2>> {
+        RowVector2::new(self.length * x[0].cos(), T::zero()).into()
     }
 }

@@ -2,7 +2,7 @@
 
 use estim_core::linalg::ensure_finite;
 use estim_core::{
-    CovarianceForm, Error, Estimate, Innovation, Joseph, KalmanFilter, MeasurementModel,
+    CovarianceForm, Error, Estimate, Innovation, Joseph, KalmanFilter, MeasurementJacobian,
     ProcessModel, Quantity, Real,
 };
 use nalgebra::SVector;
@@ -155,7 +155,7 @@ where
         expected: &SVector<T, M>,
     ) -> Result<Innovation<T, M>, Error>
     where
-        H: MeasurementModel<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M> + ?Sized,
     {
         ensure_finite(z, Quantity::Measurement)?;
         ensure_finite(expected, Quantity::PredictedMeasurement)?;

@@ -2,7 +2,7 @@
 
 use super::{CovarianceFactor, NoiseFactor, sealed};
 use crate::linalg::{
-    Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
+    Ldlt, diagonal_tail, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
     product_columns_checked, product_columns_within, skips_row_blocks,
 };
 use crate::{Error, Innovation, Quantity, Real};
@@ -30,6 +30,34 @@ impl<T: Real, const N: usize> PartialEq for Dense<T, N> {
 }
 
 impl<T: Real, const N: usize> Dense<T, N> {
+    /// The predict of [`CovarianceFactor::predict`] with the last `tail` rows of $\Phi$
+    /// taken as zero off the diagonal (`tail` = 0: the dense products).
+    #[inline(always)]
+    fn predict_with_tail(
+        &mut self,
+        state: &SVector<T, N>,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+        tail: usize,
+    ) -> Result<(), Error> {
+        self.noise.of(q)?;
+        let tail = tail.min(N);
+        let mut next = SMatrix::<T, N, N>::zeros();
+        let check = if N >= TAIL_MIN && tail > 0 && skips_row_blocks::<T>(N, N - tail) {
+            propagate_with_tail(phi, &self.p, q, tail, &mut next)
+        } else {
+            #[allow(clippy::op_ref)] // by reference: no copy of P into the call
+            let a = phi * &self.p;
+            product_columns_checked::<T, N, N, N>(
+                &a,
+                |k, j| phi[(j, k)],
+                true,
+                |i, j, v| write_lower(&mut next, q, i, j, v),
+            )
+        };
+        accept(&mut self.p, next, state, -T::zero(), check)
+    }
+
     /// A covariance already validated (an [`Estimate`](crate::Estimate)'s).
     #[inline]
     pub(crate) fn from_validated(p: SMatrix<T, N, N>) -> Self {
@@ -79,8 +107,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
 
     /// $P^- = \Phi P \Phi^\mathsf{T} + Q_d$: the product $A = \Phi P$ in full, then the
     /// triangle $i \ge j$ of $A \Phi^\mathsf{T} + Q_d$ (the lower triangle of $Q_d$ is read),
-    /// mirrored — exactly symmetric. With a declared diagonal tail of $\Phi$ the products
-    /// that only add exact zeros are skipped (the same result). The guard sum of the new
+    /// mirrored — exactly symmetric. When the last rows of $\Phi$ are zero off the diagonal
+    /// (found from $\Phi$: [`diagonal_tail`]), the products that only add exact zeros are
+    /// skipped (the same result). The guard sum of the new
     /// entries is added up as they are made; then $P^-$ is factorized ($LDL^\mathsf{T}$):
     /// an overflow or a $P^-$ that is not positive definite (an indefinite $Q_d$, a $\Phi$
     /// that collapses $P$ with no noise to hold it up) is refused.
@@ -90,24 +119,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
         state: &SVector<T, N>,
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
-        tail: usize,
     ) -> Result<(), Error> {
-        self.noise.of(q)?;
-        let tail = tail.min(N);
-        let mut next = SMatrix::<T, N, N>::zeros();
-        let check = if N >= TAIL_MIN && tail > 0 && skips_row_blocks::<T>(N, N - tail) {
-            propagate_with_tail(phi, &self.p, q, tail, &mut next)
-        } else {
-            #[allow(clippy::op_ref)] // by reference: no copy of P into the call
-            let a = phi * &self.p;
-            product_columns_checked::<T, N, N, N>(
-                &a,
-                |k, j| phi[(j, k)],
-                true,
-                |i, j, v| write_lower(&mut next, q, i, j, v),
-            )
-        };
-        accept(&mut self.p, next, state, -T::zero(), check)
+        let tail = if N >= TAIL_MIN { diagonal_tail(phi) } else { 0 };
+        self.predict_with_tail(state, phi, q, tail)
     }
 
     /// The Joseph form evaluated as written (SPEC.md §3):
@@ -118,7 +132,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
     /// $P^- \gg R$) is multiplied by $A$ again, so it never dominates. Only the triangle
     /// $i \ge j$ of $P^+$ is computed, then mirrored. The pivots of $S$ must exceed the
     /// rounding error of the products they are summed from ([`pivot_floor`]); $P^+$ is
-    /// factorized to prove it positive definite.
+    /// factorized to prove it positive definite. For a selector $H$ (`selected`), $U$, $S$
+    /// and $KH$ are gathered instead of multiplied (the products would only add exact
+    /// zeros: the same numbers); $B$ and $P^+$ are the dense products either way.
     #[inline]
     fn update<const M: usize>(
         &mut self,
@@ -163,10 +179,21 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
         let mut a = SMatrix::<T, N, N>::identity();
         match selected {
             Some(states) => {
+                // (KH)_ic = Σ_l K_il [s_l = c], summed over l in order before it is
+                // subtracted, as the dense product does (a state measured twice included).
                 for (l, &c) in states.iter().enumerate() {
                     let c = c.min(N - 1);
+                    if states[..l].iter().any(|&d| d.min(N - 1) == c) {
+                        continue;
+                    }
                     for i in 0..N {
-                        a[(i, c)] -= k[(i, l)];
+                        let mut v = k[(i, l)];
+                        for (m, &d) in states.iter().enumerate().skip(l + 1) {
+                            if d.min(N - 1) == c {
+                                v += k[(i, m)];
+                            }
+                        }
+                        a[(i, c)] -= v;
                     }
                 }
             }
@@ -179,25 +206,21 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
                 );
             }
         }
-        // B = A P⁻ in full, then the lower triangle of B Aᵀ + (K R) Kᵀ.
+        // B = A P⁻ in full, then the lower triangle of B Aᵀ + (K R) Kᵀ: dense products for
+        // every H (a selector's A has no structure the kernel could use to advantage).
         let mut b = SMatrix::<T, N, N>::zeros();
         let mut next = SMatrix::<T, N, N>::zeros();
-        match selected {
-            Some(states) => selector_products(&a, p, states, &mut b, &mut next),
-            None => {
-                product_columns::<T, N, N, N>(&a, |l, j| p[(l, j)], false, |i, j, v| b[(i, j)] = v);
-                product_columns::<T, N, N, N>(
-                    &b,
-                    |l, j| a[(j, l)],
-                    true,
-                    |i, j, v| {
-                        if i >= j {
-                            next[(i, j)] = v;
-                        }
-                    },
-                );
-            }
-        }
+        product_columns::<T, N, N, N>(&a, |l, j| p[(l, j)], false, |i, j, v| b[(i, j)] = v);
+        product_columns::<T, N, N, N>(
+            &b,
+            |l, j| a[(j, l)],
+            true,
+            |i, j, v| {
+                if i >= j {
+                    next[(i, j)] = v;
+                }
+            },
+        );
         let mut kr = SMatrix::<T, N, M>::zeros();
         product_columns::<T, N, M, M>(
             &k,
@@ -226,74 +249,6 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
             covariance: s,
             nis,
         })
-    }
-}
-
-/// $B = A P$ and the lower triangle of $B A^\mathsf{T}$ for the $A = I - KH$ of a selector
-/// $H$: row $i$ of $A$ is zero but in the selected columns and column $i$, so each sum runs
-/// over those only — the same products as the dense ones less the exact zeros, $A_{ii}$
-/// ($= 1 - K_{il}$ for a selected state, formed before it multiplies) included.
-#[inline(always)]
-fn selector_products<T: Real, const N: usize, const M: usize>(
-    a: &SMatrix<T, N, N>,
-    p: &SMatrix<T, N, N>,
-    states: &[usize; M],
-    b: &mut SMatrix<T, N, N>,
-    next: &mut SMatrix<T, N, N>,
-) {
-    // The distinct selected states in increasing order, and which states they are: each
-    // sum below then adds its non-zero products in the order of the dense kernel's (which
-    // adds the zeros too, exactly), so the two agree to the last bit.
-    let mut selected = [false; N];
-    for &c in states {
-        selected[c.min(N - 1)] = true;
-    }
-    let mut columns = [0usize; M];
-    let mut count = 0;
-    for (c, &on) in selected.iter().enumerate() {
-        if on && count < M {
-            columns[count] = c;
-            count += 1;
-        }
-    }
-    let columns = &columns[..count];
-    // Σ_k f(k) over the selected k and k = `own`, in increasing k, where f(own) = `diagonal`
-    // when `own` is not selected.
-    #[inline(always)]
-    fn sum<T: Real>(
-        own_selected: bool,
-        own: usize,
-        columns: &[usize],
-        diagonal: T,
-        f: impl Fn(usize) -> T,
-    ) -> T {
-        let mut v = T::zero();
-        let mut pending = !own_selected;
-        for &c in columns {
-            if pending && own < c {
-                v += diagonal;
-                pending = false;
-            }
-            v += f(c);
-        }
-        if pending {
-            v += diagonal;
-        }
-        v
-    }
-    for j in 0..N {
-        for i in 0..N {
-            b[(i, j)] = sum(selected[i], i, columns, p[(i, j)], |c| {
-                a[(i, c)] * p[(c, j)]
-            });
-        }
-    }
-    for j in 0..N {
-        for i in j..N {
-            next[(i, j)] = sum(selected[j], j, columns, b[(i, j)], |c| {
-                b[(i, c)] * a[(j, c)]
-            });
-        }
     }
 }
 
@@ -384,8 +339,8 @@ fn write_lower<T: Real, const N: usize>(
     }
 }
 
-/// The state dimension from which a predict uses a declared diagonal tail of $\Phi$
-/// ([`SystemModel::diagonal_tail`](crate::SystemModel::diagonal_tail)): measured faster at
+/// The state dimension from which a predict looks for a diagonal tail of $\Phi$
+/// ([`diagonal_tail`]) and uses it: measured faster at
 /// n = 15 (f64 (15, 6) GNSS/INS, tail 6) and slower at n = 6 (tail 3), where the rows it
 /// skips are few and the products it replaces are short.
 const TAIL_MIN: usize = 9;
@@ -472,4 +427,74 @@ fn rounding_floor<T: Real, const N: usize, const M: usize>(
     let scale = n * T::default_epsilon();
     let scale2 = scale * n;
     SVector::from_fn(|j, _| scale2 * weights[j] + scale * r[(j, j)].abs())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// The structure the filter finds in its matrices takes paths that skip exact zeros: a
+    /// diagonal tail of Φ in the predict, a selector H in the update. Each equals the dense
+    /// products to the bit (`==`, which ignores the sign of a zero), over 100 steps, in f64
+    /// and f32, for tails of 1, 6, 11 and N rows of a 15-state model and for selectors of
+    /// one, several and repeated states.
+    #[test]
+    fn found_structure_equals_the_dense_products() {
+        fn case<T: Real, const N: usize, const M: usize>(
+            tail: usize,
+            states: [usize; M],
+            seed: u64,
+        ) {
+            let mut rng = seed;
+            let head = N - tail;
+            let phi = SMatrix::<f64, N, N>::from_fn(|i, k| {
+                let v = lcg(&mut rng);
+                match (i < head, i == k) {
+                    (_, true) => 0.95 + 0.04 * v,
+                    (true, false) => 0.3 * v / (N as f64).sqrt(),
+                    (false, false) => 0.0,
+                }
+            });
+            assert_eq!(diagonal_tail(&phi), tail);
+            let b = SMatrix::<f64, N, N>::from_fn(|_, _| lcg(&mut rng));
+            let q = b * b.transpose() * 1e-3 + SMatrix::identity() * 1e-4;
+            let h = SMatrix::<f64, M, N>::from_fn(|j, k| if states[j] == k { 1.0 } else { 0.0 });
+            assert_eq!(crate::linalg::selected_states(&h), Some(states));
+            let r = SMatrix::<f64, M, M>::from_fn(|i, j| if i == j { 0.5 + i as f64 } else { 0.1 });
+            let cast = |m: f64| T::lit(m);
+            let (phi, q, h, r) = (phi.map(cast), q.map(cast), h.map(cast), r.map(cast));
+            let mut fast = Dense::from_validated(SMatrix::<T, N, N>::identity());
+            let mut dense = fast;
+            let (mut xf, mut xd) = (SVector::<T, N>::zeros(), SVector::<T, N>::zeros());
+            for _ in 0..100 {
+                let (sf, sd) = (phi * xf, phi * xd);
+                fast.predict_with_tail(&sf, &phi, &q, tail).unwrap();
+                dense.predict_with_tail(&sd, &phi, &q, 0).unwrap();
+                assert_eq!(fast.p, dense.p, "predict, tail {tail}");
+                xf = sf;
+                xd = sd;
+                let nu = SVector::<T, M>::from_fn(|_, _| cast(lcg(&mut rng)));
+                let a = fast.update(&mut xf, &nu, &h, Some(&states), &r).unwrap();
+                let b = dense.update(&mut xd, &nu, &h, None, &r).unwrap();
+                assert_eq!(fast.p, dense.p, "update, states {states:?}");
+                assert_eq!(xf, xd);
+                assert_eq!(a, b);
+            }
+        }
+        for (tail, seed) in [(1, 1), (6, 2), (11, 3), (15, 4)] {
+            case::<f64, 15, 6>(tail, [0, 1, 2, 3, 4, 5], seed);
+            case::<f32, 15, 6>(tail, [0, 1, 2, 3, 4, 5], seed);
+        }
+        case::<f64, 9, 3>(3, [4, 1, 7], 5);
+        case::<f64, 24, 8>(8, [0, 1, 2, 3, 4, 5, 6, 7], 6);
+        case::<f64, 6, 2>(0, [2, 2], 7);
+        case::<f64, 3, 1>(0, [0], 8);
+    }
 }

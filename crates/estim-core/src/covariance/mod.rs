@@ -190,15 +190,13 @@ pub trait CovarianceFactor<T: Real, const N: usize>:
     ) -> SMatrix<T, M, M>;
 
     /// The time update $P \leftarrow \Phi P \Phi^\mathsf{T} + Q_d$, with the propagated mean
-    /// `state` checked alongside. `tail` is the number of last rows of $\Phi$ declared zero
-    /// off the diagonal.
+    /// `state` checked alongside.
     #[doc(hidden)]
     fn predict(
         &mut self,
         state: &SVector<T, N>,
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
-        tail: usize,
     ) -> Result<(), Error>;
 
     /// The measurement update of `x` and the factor with residual $\nu$, Jacobian $H$

@@ -116,7 +116,6 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         state: &SVector<T, N>,
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
-        _tail: usize,
     ) -> Result<(), Error> {
         let g = *self.noise.of(q)?;
         let s = householder(

@@ -131,7 +131,6 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         state: &SVector<T, N>,
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
-        _tail: usize,
     ) -> Result<(), Error> {
         let g = *self.noise.of(q)?;
         let (l, d) = mwgs(

@@ -298,6 +298,45 @@ pub fn validate_psd<T: Real, const N: usize>(
     Ok(s)
 }
 
+/// The states an $H$ selects, when every row of $H$ is a row of the identity
+/// ($z_j = x_{s_j}$: a position fix, the measured coordinates of a tracker); `None` for any
+/// other $H$. The filters recognize the structure this way, with nothing declared: an
+/// update then gathers $P H^\mathsf{T}$ and $H P H^\mathsf{T}$ from $P$ instead of
+/// multiplying, with the same result to the bit. At most $mn$ comparisons, and a dense
+/// $H$ is usually told apart at its first entry.
+#[inline]
+pub(crate) fn selected_states<T: Real, const M: usize, const N: usize>(
+    h: &SMatrix<T, M, N>,
+) -> Option<[usize; M]> {
+    let mut states = [0usize; M];
+    for (j, state) in states.iter_mut().enumerate() {
+        let mut found = None;
+        for k in 0..N {
+            let v = h[(j, k)];
+            if v == T::one() && found.is_none() {
+                found = Some(k);
+            } else if v != T::zero() {
+                return None;
+            }
+        }
+        *state = found?;
+    }
+    Some(states)
+}
+
+/// The number $d$ of last rows of $\Phi$ that are zero off the diagonal ($\Phi_{ik} = 0$
+/// for $i \ge N - d$, $k \ne i$): the first-order Gauss–Markov states of an aided-INS error
+/// model or of a coloured-noise augmentation, each driven only by itself. Found from the
+/// matrix at the cost of the entries it reads: the scan stops at the first non-zero entry
+/// off the diagonal, so a dense $\Phi$ costs at most one row.
+#[inline]
+pub(crate) fn diagonal_tail<T: Real, const N: usize>(phi: &SMatrix<T, N, N>) -> usize {
+    (0..N)
+        .rev()
+        .take_while(|&i| (0..N).all(|k| k == i || phi[(i, k)] == T::zero()))
+        .count()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
