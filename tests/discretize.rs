@@ -1160,3 +1160,69 @@ fn discretized_stores_one_discretization() {
     assert_eq!(once.noise(), &noise);
     assert_eq!(Method::from(Trapezoid), Method::Trapezoid);
 }
+
+/// The matrix-level discretizers (`first_order`, `trapezoid`, `van_loan` on $(F, W, dt)$)
+/// give, bit for bit, the $(\Phi, Q_d)$ of the `Discretizer` of the same name applied to the
+/// same time-invariant model, and refuse bad input naming the quantity.
+#[test]
+fn matrix_discretizers_equal_the_model_discretizers() {
+    let f = Matrix3::new(0.0, 1.0, 0.0, -2.0, -0.3, 1.0, 0.0, 0.0, -0.1);
+    let g = Matrix3::new(0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let qc = Matrix3::new(0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.02);
+    let system = ContinuousLinearSystem::new(f).unwrap();
+    let noise = ContinuousNoise::new(g, qc).unwrap();
+    let w = *noise.intensity();
+    let dt = 0.05;
+    let step = Step::new(0.0, dt).unwrap();
+    let x = Vector3::zeros();
+    type Pair = (Matrix3<f64>, Matrix3<f64>);
+    let cases: [(Pair, Pair); 3] = [
+        (
+            estim::first_order(&f, &w, dt).unwrap(),
+            matrices(&FirstOrder.discretize(&system, &noise, &x, step).unwrap()),
+        ),
+        (
+            estim::trapezoid(&f, &w, dt).unwrap(),
+            matrices(&Trapezoid.discretize(&system, &noise, &x, step).unwrap()),
+        ),
+        (
+            estim::van_loan(&f, &w, dt).unwrap(),
+            matrices(&VanLoan.discretize(&system, &noise, &x, step).unwrap()),
+        ),
+    ];
+    for (on_matrices, on_models) in cases {
+        assert_eq!(on_matrices, on_models);
+        assert_eq!(on_matrices.1, on_matrices.1.transpose());
+    }
+    fn matrices(d: &DiscreteStep<'_, f64, 3>) -> Pair {
+        (*d.transition_matrix, *d.process_noise)
+    }
+    assert!(matches!(
+        estim::van_loan(&f, &w, -1.0),
+        Err(Error::InvalidParameter { name: "dt", .. })
+    ));
+    let mut nan = f;
+    nan[(1, 0)] = f64::NAN;
+    assert!(matches!(
+        estim::van_loan(&nan, &w, dt),
+        Err(Error::NonFinite {
+            quantity: Quantity::TransitionMatrix,
+            ..
+        })
+    ));
+    let mut skew = w;
+    skew[(1, 2)] = 1.0;
+    assert!(matches!(
+        estim::first_order(&f, &skew, dt),
+        Err(Error::NotSymmetric {
+            quantity: Quantity::ProcessNoise,
+            ..
+        })
+    ));
+    let mut big = f;
+    big[(0, 0)] = 1e300;
+    assert!(matches!(
+        estim::trapezoid(&big, &w, 1e10),
+        Err(Error::NonFiniteResult { .. })
+    ));
+}

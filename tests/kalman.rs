@@ -771,12 +771,10 @@ fn lcg(state: &mut u64) -> f64 {
     ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
 }
 
-/// The predict of a Φ whose last rows are zero off the diagonal (found from Φ by the
-/// filter; used from n = 9 where whole row blocks can be skipped) is the same, bit for bit,
-/// whether the model lends Φ (`DiscreteLinearSystem`) or hands over a copy (a user model),
-/// over 200 predict + update steps, in f64 and f32, for tails of 1, 6, 11 and N rows;
-/// `predict_step` agrees bit for bit with `predict`. (That the skipped products are exact
-/// zeros, so the path equals the dense products, is tested inside the crate.)
+/// The predict of a Φ whose last rows are zero off the diagonal (Gauss–Markov states) is
+/// the same, bit for bit, whether the model lends Φ (`DiscreteLinearSystem`) or hands over
+/// a copy (a user model), over 200 predict + update steps, in f64 and f32, for tails of 1,
+/// 6, 11 and N rows; `predict_step` agrees bit for bit with `predict`.
 #[test]
 fn a_diagonal_tail_predicts_as_the_dense_model() {
     struct Dense<T: Real, const N: usize>(SMatrix<T, N, N>, SMatrix<T, N, N>);
@@ -841,8 +839,8 @@ fn a_diagonal_tail_predicts_as_the_dense_model() {
     case::<f64, 24>(8, 6);
 }
 
-/// A predict through the diagonal-tail path that overflows is refused and leaves the
-/// filter bit for bit as it was.
+/// A predict of a Φ with a diagonal tail that overflows is refused and leaves the filter
+/// bit for bit as it was.
 #[test]
 fn a_diagonal_tail_predict_that_overflows_is_refused() {
     let mut phi = SMatrix::<f64, 12, 12>::identity() * 2.0;

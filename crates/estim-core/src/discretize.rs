@@ -3,7 +3,7 @@
 //! process models built from them.
 
 use crate::expm::{BlockUpperTriangular, expm_block_upper_triangular, max_theta};
-use crate::linalg::{ensure_finite, ensure_finite_result, symmetrize};
+use crate::linalg::{ensure_finite, ensure_finite_result, ensure_noise_covariance, symmetrize};
 use crate::{
     Continuous, DiscreteStep, Error, NoiseModel, ProcessModel, Quantity, Real, Step, SystemJacobian,
 };
@@ -165,8 +165,8 @@ impl<T: Real> Discretizer<T> for FirstOrder {
         let mid = step.t + dt * T::lit(0.5);
         let f = system_matrix(system, x, step, mid)?;
         let w = intensity(noise, step, mid)?;
-        let phi = SMatrix::<T, N, N>::identity() + f * dt;
-        finish(x, phi, &(w * dt))
+        let (phi, q_d) = euler(&f, &w, dt);
+        finish(x, phi, &q_d)
     }
 }
 
@@ -206,10 +206,9 @@ impl<T: Real> Discretizer<T> for Trapezoid {
         let t1 = t0 + dt;
         let half = T::lit(0.5);
         let f = (system_matrix(system, x, step, t0)? + system_matrix(system, x, step, t1)?) * half;
-        let phi = SMatrix::<T, N, N>::identity() + f * dt;
         let w0 = intensity(noise, step, t0)?;
         let w1 = intensity(noise, step, t1)?;
-        let q_d = (phi * w0 * phi.transpose() + w1) * (half * dt);
+        let (phi, q_d) = trapezoid_rule(&f, &w0, &w1, dt);
         finish(x, phi, &q_d)
     }
 }
@@ -259,14 +258,136 @@ impl<T: Real> Discretizer<T> for VanLoan {
         let mid = step.t + dt * T::lit(0.5);
         let f = system_matrix(system, x, step, mid)?;
         let w = intensity(noise, step, mid)?;
-        let (phi, q_d) = van_loan(&f, &w, dt)?;
+        let (phi, q_d) = van_loan_unchecked(&f, &w, dt)?;
         finish(x, phi, &q_d)
     }
 }
 
+/// [`FirstOrder`]'s $(\Phi, Q_d) = (I + F\,dt,\ W\,dt)$.
+#[inline]
+fn euler<T: Real, const N: usize>(
+    f: &SMatrix<T, N, N>,
+    w: &SMatrix<T, N, N>,
+    dt: T,
+) -> (SMatrix<T, N, N>, SMatrix<T, N, N>) {
+    (SMatrix::<T, N, N>::identity() + f * dt, w * dt)
+}
+
+/// [`Trapezoid`]'s $\Phi = I + \bar F dt$, $Q_d = \tfrac12(\Phi W_0 \Phi^\mathsf{T} + W_1)\,dt$.
+#[inline]
+fn trapezoid_rule<T: Real, const N: usize>(
+    f: &SMatrix<T, N, N>,
+    w0: &SMatrix<T, N, N>,
+    w1: &SMatrix<T, N, N>,
+    dt: T,
+) -> (SMatrix<T, N, N>, SMatrix<T, N, N>) {
+    let phi = SMatrix::<T, N, N>::identity() + f * dt;
+    let q_d = (phi * w0 * phi.transpose() + w1) * (T::lit(0.5) * dt);
+    (phi, q_d)
+}
+
+/// The inputs of the matrix-level discretizers, checked: `dt` finite and $\ge 0$, $F$
+/// finite, $W$ finite, symmetric, with a non-negative diagonal.
+fn checked_matrices<T: Real, const N: usize>(
+    f: &SMatrix<T, N, N>,
+    w: &SMatrix<T, N, N>,
+    dt: T,
+) -> Result<(), Error> {
+    Step::new(T::zero(), dt)?;
+    ensure_finite(f, Quantity::TransitionMatrix)?;
+    ensure_noise_covariance(w, Quantity::ProcessNoise)
+}
+
+/// The checked end of the matrix-level discretizers: $Q_d$ symmetrized, both finite.
+fn finished_matrices<T: Real, const N: usize>(
+    phi: SMatrix<T, N, N>,
+    q_d: &SMatrix<T, N, N>,
+) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error> {
+    ensure_finite_result(&phi, Quantity::TransitionMatrix)?;
+    let q_d = symmetrize(q_d);
+    ensure_finite_result(&q_d, Quantity::ProcessNoise)?;
+    Ok((phi, q_d))
+}
+
+/// First-order discretization of a time-invariant $(F, W = G Q G^\mathsf{T})$ over `dt`,
+/// on the matrices themselves (SPEC.md §2; see [`FirstOrder`]):
+/// $$\Phi = I + F\,dt,\qquad Q_d = W\,dt.$$
+///
+/// ```
+/// use nalgebra::Matrix2;
+/// let f = Matrix2::new(0.0, 1.0, 0.0, 0.0);
+/// let w = Matrix2::new(0.0, 0.0, 0.0, 0.5);
+/// let (phi, q_d) = estim_core::first_order(&f, &w, 0.1)?;
+/// assert_eq!(phi, Matrix2::new(1.0, 0.1, 0.0, 1.0));
+/// assert_eq!(q_d, Matrix2::new(0.0, 0.0, 0.0, 0.05));
+/// # Ok::<(), estim_core::Error>(())
+/// ```
+///
+/// # Errors
+/// [`Error::InvalidParameter`] for a negative or non-finite `dt`; [`Error::NonFinite`] for
+/// $F$ ([`Quantity::TransitionMatrix`]) or $W$ ([`Quantity::ProcessNoise`]);
+/// [`Error::NotSymmetric`] or [`Error::NegativeDiagonal`] for $W$;
+/// [`Error::NonFiniteResult`] if $\Phi$ or $Q_d$ overflows.
+pub fn first_order<T: Real, const N: usize>(
+    f: &SMatrix<T, N, N>,
+    w: &SMatrix<T, N, N>,
+    dt: T,
+) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error> {
+    checked_matrices(f, w, dt)?;
+    let (phi, q_d) = euler(f, w, dt);
+    finished_matrices(phi, &q_d)
+}
+
+/// The trapezoid rule of the notes for a time-invariant $(F, W = G Q G^\mathsf{T})$ over
+/// `dt` (SPEC.md §2; see [`Trapezoid`]):
+/// $$\Phi = I + F\,dt,\qquad Q_d = \tfrac12\left(\Phi W \Phi^\mathsf{T} + W\right) dt.$$
+///
+/// # Errors
+/// As [`first_order`].
+pub fn trapezoid<T: Real, const N: usize>(
+    f: &SMatrix<T, N, N>,
+    w: &SMatrix<T, N, N>,
+    dt: T,
+) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error> {
+    checked_matrices(f, w, dt)?;
+    let (phi, q_d) = trapezoid_rule(f, w, w, dt);
+    finished_matrices(phi, &q_d)
+}
+
+/// Van Loan's exact discretization of a time-invariant $(F, W = G Q G^\mathsf{T})$ over
+/// `dt`, on the matrices themselves (SPEC.md §2; see [`VanLoan`] for the method):
+/// $$\Phi = e^{F dt},\qquad Q_d = \int_0^{dt} e^{F s}\, W\, e^{F^\mathsf{T} s}\, ds,$$
+/// from the exponential of $\begin{bmatrix} -F & W \\\\ 0 & F^\mathsf{T}\end{bmatrix} dt$.
+/// $Q_d$ is returned exactly symmetric.
+///
+/// ```
+/// use nalgebra::Matrix2;
+/// // The double integrator driven by white acceleration of density q.
+/// let (dt, q) = (0.1_f64, 0.5);
+/// let f = Matrix2::new(0.0, 1.0, 0.0, 0.0);
+/// let w = Matrix2::new(0.0, 0.0, 0.0, q);
+/// let (phi, q_d) = estim_core::van_loan(&f, &w, dt)?;
+/// let exact = Matrix2::new(dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt) * q;
+/// assert!((phi - Matrix2::new(1.0, dt, 0.0, 1.0)).abs().max() < 1e-15);
+/// assert!((q_d - exact).abs().max() < 1e-15);
+/// # Ok::<(), estim_core::Error>(())
+/// ```
+///
+/// # Errors
+/// As [`first_order`].
+pub fn van_loan<T: Real, const N: usize>(
+    f: &SMatrix<T, N, N>,
+    w: &SMatrix<T, N, N>,
+    dt: T,
+) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error> {
+    checked_matrices(f, w, dt)?;
+    let (phi, q_d) = van_loan_unchecked(f, w, dt)?;
+    finished_matrices(phi, &q_d)
+}
+
 /// Van Loan's $(\Phi, Q_d)$ for constant $F$, $W$ over `dt`, with the doubling of
 /// [`VanLoan`]'s documentation. $Q_d$ is returned exactly symmetric.
-fn van_loan<T: Real, const N: usize>(
+fn van_loan_unchecked<T: Real, const N: usize>(
     f: &SMatrix<T, N, N>,
     w: &SMatrix<T, N, N>,
     dt: T,

@@ -92,7 +92,10 @@ pub use covariance::{
     CholeskyFactor, CovarianceFactor, CovarianceForm, Dense, FormKind, Joseph, SquareRoot, Ud,
     UdFactor,
 };
-pub use discretize::{Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan};
+pub use discretize::{
+    Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan, first_order, trapezoid,
+    van_loan,
+};
 pub use ekf::ExtendedKalmanFilter;
 pub use error::{Error, Quantity};
 pub use estimate::Estimate;

@@ -2,8 +2,8 @@
 
 use super::{CovarianceFactor, NoiseFactor, sealed};
 use crate::linalg::{
-    Ldlt, diagonal_tail, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
-    product_columns_checked, product_columns_within, skips_row_blocks,
+    Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
+    product_columns_checked,
 };
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
@@ -30,34 +30,6 @@ impl<T: Real, const N: usize> PartialEq for Dense<T, N> {
 }
 
 impl<T: Real, const N: usize> Dense<T, N> {
-    /// The predict of [`CovarianceFactor::predict`] with the last `tail` rows of $\Phi$
-    /// taken as zero off the diagonal (`tail` = 0: the dense products).
-    #[inline(always)]
-    fn predict_with_tail(
-        &mut self,
-        state: &SVector<T, N>,
-        phi: &SMatrix<T, N, N>,
-        q: &SMatrix<T, N, N>,
-        tail: usize,
-    ) -> Result<(), Error> {
-        self.noise.of(q)?;
-        let tail = tail.min(N);
-        let mut next = SMatrix::<T, N, N>::zeros();
-        let check = if N >= TAIL_MIN && tail > 0 && skips_row_blocks::<T>(N, N - tail) {
-            propagate_with_tail(phi, &self.p, q, tail, &mut next)
-        } else {
-            #[allow(clippy::op_ref)] // by reference: no copy of P into the call
-            let a = phi * &self.p;
-            product_columns_checked::<T, N, N, N>(
-                &a,
-                |k, j| phi[(j, k)],
-                true,
-                |i, j, v| write_lower(&mut next, q, i, j, v),
-            )
-        };
-        accept(&mut self.p, next, state, -T::zero(), check)
-    }
-
     /// A covariance already validated (an [`Estimate`](crate::Estimate)'s).
     #[inline]
     pub(crate) fn from_validated(p: SMatrix<T, N, N>) -> Self {
@@ -107,9 +79,9 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
 
     /// $P^- = \Phi P \Phi^\mathsf{T} + Q_d$: the product $A = \Phi P$ in full, then the
     /// triangle $i \ge j$ of $A \Phi^\mathsf{T} + Q_d$ (the lower triangle of $Q_d$ is read),
-    /// mirrored — exactly symmetric. When the last rows of $\Phi$ are zero off the diagonal
-    /// (found from $\Phi$: [`diagonal_tail`]), the products that only add exact zeros are
-    /// skipped (the same result). The guard sum of the new
+    /// mirrored — exactly symmetric. (Skipping the exact zeros of last rows of $\Phi$ that
+    /// are zero off the diagonal, Gauss–Markov states, was measured: 4 % faster in f64 and
+    /// 2 % slower in f32 at the (15, 6) GNSS/INS model; not worth a second path.) The guard sum of the new
     /// entries is added up as they are made; then $P^-$ is factorized ($LDL^\mathsf{T}$):
     /// an overflow or a $P^-$ that is not positive definite (an indefinite $Q_d$, a $\Phi$
     /// that collapses $P$ with no noise to hold it up) is refused.
@@ -120,8 +92,17 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for Dense<T, N> {
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
     ) -> Result<(), Error> {
-        let tail = if N >= TAIL_MIN { diagonal_tail(phi) } else { 0 };
-        self.predict_with_tail(state, phi, q, tail)
+        self.noise.of(q)?;
+        let mut next = SMatrix::<T, N, N>::zeros();
+        #[allow(clippy::op_ref)] // by reference: no copy of P into the call
+        let a = phi * &self.p;
+        let check = product_columns_checked::<T, N, N, N>(
+            &a,
+            |k, j| phi[(j, k)],
+            true,
+            |i, j, v| write_lower(&mut next, q, i, j, v),
+        );
+        accept(&mut self.p, next, state, -T::zero(), check)
     }
 
     /// The Joseph form evaluated as written (SPEC.md §3):
@@ -339,64 +320,6 @@ fn write_lower<T: Real, const N: usize>(
     }
 }
 
-/// The state dimension from which a predict looks for a diagonal tail of $\Phi$
-/// ([`diagonal_tail`]) and uses it: measured faster at
-/// n = 15 (f64 (15, 6) GNSS/INS, tail 6) and slower at n = 6 (tail 3), where the rows it
-/// skips are few and the products it replaces are short.
-const TAIL_MIN: usize = 9;
-
-/// The lower triangle of $\Phi P \Phi^\mathsf{T} + Q_d$ into `next` for a $\Phi$ whose last
-/// `tail` rows are zero off the diagonal (`0 < tail ≤ N`), with the same result as the
-/// dense products: those that only add exact zeros are skipped. With `head = N − tail`:
-///
-/// - $A = \Phi P$: rows $i <$ `head` by the product kernel (a row block that straddles
-///   `head` whole), rows $i \ge$ `head` as $A_{ij} = \Phi_{ii} P_{ij}$;
-/// - $P^- = A \Phi^\mathsf{T} + Q_d$, lower triangle: columns $j <$ `head` by the kernel,
-///   columns $j \ge$ `head` as $P^-\_{ij} = A_{ij} \Phi_{jj} + Q_{ij}$.
-///
-/// Returns the guard sum of the entries written.
-#[inline(always)]
-fn propagate_with_tail<T: Real, const N: usize>(
-    phi: &SMatrix<T, N, N>,
-    p: &SMatrix<T, N, N>,
-    q: &SMatrix<T, N, N>,
-    tail: usize,
-    next: &mut SMatrix<T, N, N>,
-) -> T {
-    let head = N - tail;
-    let mut a = SMatrix::<T, N, N>::zeros();
-    product_columns_within::<T, N, N, N>(
-        phi,
-        |k, j| p[(k, j)],
-        false,
-        head,
-        N,
-        |i, j, v| {
-            a[(i, j)] = v;
-            -T::zero()
-        },
-    );
-    for j in 0..N {
-        for i in head..N {
-            a[(i, j)] = phi[(i, i)] * p[(i, j)];
-        }
-    }
-    let mut check = product_columns_within::<T, N, N, N>(
-        &a,
-        |k, j| phi[(j, k)],
-        true,
-        N,
-        head,
-        |i, j, v| write_lower(next, q, i, j, v),
-    );
-    for j in head..N {
-        for i in j..N {
-            check += write_lower(next, q, i, j, a[(i, j)] * phi[(j, j)]);
-        }
-    }
-    check
-}
-
 /// The rounding floor of the pivots of $S = H P H^\mathsf{T} + R$: pivot $j$ has no correct
 /// digits unless it exceeds $n\\,\varepsilon\\,s_j$ with
 /// $s_j = n \sum_k H_{jk}^2 P_{kk} + |R_{jj}|$, a bound on the terms $S_{jj}$ is summed
@@ -440,29 +363,22 @@ mod tests {
         ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 
-    /// The structure the filter finds in its matrices takes paths that skip exact zeros: a
-    /// diagonal tail of Φ in the predict, a selector H in the update. Each equals the dense
-    /// products to the bit (`==`, which ignores the sign of a zero), over 100 steps, in f64
-    /// and f32, for tails of 1, 6, 11 and N rows of a 15-state model and for selectors of
-    /// one, several and repeated states.
+    /// A selector H, found by the filter in the matrix, takes a path that gathers instead of
+    /// multiplying; it equals the dense products to the bit (`==`, which ignores the sign of
+    /// a zero), over 100 steps, in f64 and f32, for selectors of one, several and repeated
+    /// states.
     #[test]
     fn found_structure_equals_the_dense_products() {
-        fn case<T: Real, const N: usize, const M: usize>(
-            tail: usize,
-            states: [usize; M],
-            seed: u64,
-        ) {
+        fn case<T: Real, const N: usize, const M: usize>(states: [usize; M], seed: u64) {
             let mut rng = seed;
-            let head = N - tail;
             let phi = SMatrix::<f64, N, N>::from_fn(|i, k| {
                 let v = lcg(&mut rng);
-                match (i < head, i == k) {
-                    (_, true) => 0.95 + 0.04 * v,
-                    (true, false) => 0.3 * v / (N as f64).sqrt(),
-                    (false, false) => 0.0,
+                if i == k {
+                    0.95 + 0.04 * v
+                } else {
+                    0.3 * v / (N as f64).sqrt()
                 }
             });
-            assert_eq!(diagonal_tail(&phi), tail);
             let b = SMatrix::<f64, N, N>::from_fn(|_, _| lcg(&mut rng));
             let q = b * b.transpose() * 1e-3 + SMatrix::identity() * 1e-4;
             let h = SMatrix::<f64, M, N>::from_fn(|j, k| if states[j] == k { 1.0 } else { 0.0 });
@@ -475,9 +391,8 @@ mod tests {
             let (mut xf, mut xd) = (SVector::<T, N>::zeros(), SVector::<T, N>::zeros());
             for _ in 0..100 {
                 let (sf, sd) = (phi * xf, phi * xd);
-                fast.predict_with_tail(&sf, &phi, &q, tail).unwrap();
-                dense.predict_with_tail(&sd, &phi, &q, 0).unwrap();
-                assert_eq!(fast.p, dense.p, "predict, tail {tail}");
+                fast.predict(&sf, &phi, &q).unwrap();
+                dense.predict(&sd, &phi, &q).unwrap();
                 xf = sf;
                 xd = sd;
                 let nu = SVector::<T, M>::from_fn(|_, _| cast(lcg(&mut rng)));
@@ -488,13 +403,11 @@ mod tests {
                 assert_eq!(a, b);
             }
         }
-        for (tail, seed) in [(1, 1), (6, 2), (11, 3), (15, 4)] {
-            case::<f64, 15, 6>(tail, [0, 1, 2, 3, 4, 5], seed);
-            case::<f32, 15, 6>(tail, [0, 1, 2, 3, 4, 5], seed);
-        }
-        case::<f64, 9, 3>(3, [4, 1, 7], 5);
-        case::<f64, 24, 8>(8, [0, 1, 2, 3, 4, 5, 6, 7], 6);
-        case::<f64, 6, 2>(0, [2, 2], 7);
-        case::<f64, 3, 1>(0, [0], 8);
+        case::<f64, 15, 6>([0, 1, 2, 3, 4, 5], 1);
+        case::<f32, 15, 6>([0, 1, 2, 3, 4, 5], 2);
+        case::<f64, 9, 3>([4, 1, 7], 5);
+        case::<f64, 24, 8>([0, 1, 2, 3, 4, 5, 6, 7], 6);
+        case::<f64, 6, 2>([2, 2], 7);
+        case::<f64, 3, 1>([0], 8);
     }
 }

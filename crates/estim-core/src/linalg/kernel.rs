@@ -15,14 +15,6 @@ fn block_rows<T>() -> usize {
     (32 / core::mem::size_of::<T>()).clamp(1, MAX_BLOCK)
 }
 
-/// Whether [`product_columns_within`] limited to the rows below `rows` skips any row block
-/// of a result of `total` rows (whether a block starts at or after `rows`).
-#[inline(always)]
-pub(crate) fn skips_row_blocks<T>(total: usize, rows: usize) -> bool {
-    let block = block_rows::<T>();
-    rows.div_ceil(block) * block < total
-}
-
 /// The product kernel of the filters: for every column `j < C` of a result, the sums
 /// $s_{ij} = \sum_k a_{ik}\, b(k, j)$, handed to `out(i, j, s_ij)`, for all rows `i`, or,
 /// with `lower`, for the rows of the blocks of [`block_rows`] rows that hold rows `i ≥ j`
@@ -59,21 +51,6 @@ pub(crate) fn product_columns_checked<T: Real, const R: usize, const K: usize, c
     out: impl FnMut(usize, usize, T) -> T,
 ) -> T {
     columns::<T, R, K, C, true>(a, &b, lower, R, C, out)
-}
-
-/// [`product_columns_checked`] for the rows below `rows` and the columns below `cols`
-/// only: the row blocks that start at or after `rows`, and the columns from `cols`, are
-/// not computed (a block straddling `rows` is, whole).
-#[inline(always)]
-pub(crate) fn product_columns_within<T: Real, const R: usize, const K: usize, const C: usize>(
-    a: &SMatrix<T, R, K>,
-    b: impl Fn(usize, usize) -> T,
-    lower: bool,
-    rows: usize,
-    cols: usize,
-    out: impl FnMut(usize, usize, T) -> T,
-) -> T {
-    columns::<T, R, K, C, true>(a, &b, lower, rows, cols, out)
 }
 
 /// The kernel behind [`product_columns`] and [`product_columns_checked`] (`CHECK`: sum the

@@ -13,9 +13,7 @@ mod kernel;
 mod ldlt;
 
 pub(crate) use factor::{PsdFactor, Udu, ldl, psd_factor, solve_unit_upper, udu};
-pub(crate) use kernel::{
-    product_columns, product_columns_checked, product_columns_within, skips_row_blocks,
-};
+pub(crate) use kernel::{product_columns, product_columns_checked};
 pub use ldlt::Ldlt;
 
 /// Returns the first non-finite entry of `a` as `(row, col)`, or `None` if all are finite.
@@ -322,19 +320,6 @@ pub(crate) fn selected_states<T: Real, const M: usize, const N: usize>(
         *state = found?;
     }
     Some(states)
-}
-
-/// The number $d$ of last rows of $\Phi$ that are zero off the diagonal ($\Phi_{ik} = 0$
-/// for $i \ge N - d$, $k \ne i$): the first-order Gauss–Markov states of an aided-INS error
-/// model or of a coloured-noise augmentation, each driven only by itself. Found from the
-/// matrix at the cost of the entries it reads: the scan stops at the first non-zero entry
-/// off the diagonal, so a dense $\Phi$ costs at most one row.
-#[inline]
-pub(crate) fn diagonal_tail<T: Real, const N: usize>(phi: &SMatrix<T, N, N>) -> usize {
-    (0..N)
-        .rev()
-        .take_while(|&i| (0..N).all(|k| k == i || phi[(i, k)] == T::zero()))
-        .count()
 }
 
 #[cfg(test)]
