@@ -13,3 +13,4 @@ mod discretize;
 mod ekf_rts;
 mod ins_1d;
 mod kalman;
+mod serde;

@@ -206,3 +206,44 @@ impl<T: Real, const N: usize> ShapingSystem<T, N, N, N> {
         )
     }
 }
+
+/// serde support (feature `serde`): a shaping system is written as its system, noise and
+/// output matrix, and read back through [`ShapingSystem::new`] (validated).
+#[cfg(feature = "serde")]
+mod serde_impls {
+    use super::ShapingSystem;
+    use estim_core::{ContinuousLinearSystem, ContinuousNoise, Real};
+    use nalgebra::SMatrix;
+    use serde::de::Error as _;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename = "ShapingSystem", deny_unknown_fields)]
+    struct Repr<T: Real, const N: usize, const P: usize, const M: usize> {
+        system: ContinuousLinearSystem<T, N>,
+        noise: ContinuousNoise<T, N, P>,
+        output_matrix: SMatrix<T, M, N>,
+    }
+
+    impl<T: Real + Serialize, const N: usize, const P: usize, const M: usize> Serialize
+        for ShapingSystem<T, N, P, M>
+    {
+        fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+            Repr {
+                system: self.system,
+                noise: self.noise,
+                output_matrix: self.output,
+            }
+            .serialize(serializer)
+        }
+    }
+
+    impl<'de, T: Real + Deserialize<'de>, const N: usize, const P: usize, const M: usize>
+        Deserialize<'de> for ShapingSystem<T, N, P, M>
+    {
+        fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+            let r = Repr::<T, N, P, M>::deserialize(deserializer)?;
+            ShapingSystem::new(r.system, r.noise, r.output_matrix).map_err(D::Error::custom)
+        }
+    }
+}

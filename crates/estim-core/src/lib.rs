@@ -86,6 +86,8 @@ mod model;
 pub mod params;
 pub mod reference;
 mod scalar;
+#[cfg(feature = "serde")]
+mod serde_impls;
 mod smoother;
 
 pub use covariance::{
