@@ -822,8 +822,11 @@ fn filter_on_the_augmented_model_is_consistent_where_the_white_noise_filter_is_n
 // ---------------------------------------------------------------------------------------
 
 #[test]
-fn wrong_augmented_dimension_fails_to_build_with_a_message_naming_the_sum() {
+fn compile_time_refusals_name_what_is_wrong() {
     let cases = trybuild::TestCases::new();
     cases.pass("tests/compile_fail/right_augmented_dimension.rs");
     cases.compile_fail("tests/compile_fail/wrong_augmented_dimension.rs");
+    // In the same trybuild run (one build of the crate): a model without a Jacobian is
+    // refused by the filter that linearizes, with the missing trait named.
+    cases.compile_fail("tests/compile_fail/update_needs_a_jacobian.rs");
 }

@@ -183,6 +183,11 @@ pub trait SystemModel<T: Real, const N: usize> {
 /// # Generic parameters
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
+#[diagnostic::on_unimplemented(
+    message = "`{Self}` has no Jacobian: `SystemJacobian<{T}, {N}>` is not implemented",
+    label = "linearizing needs Φ = ∂f/∂x (or F for a continuous model)",
+    note = "implement `SystemJacobian` for the model (return a constant matrix with `Lent::Borrowed`, one computed at x with `.into()`)"
+)]
 pub trait SystemJacobian<T: Real, const N: usize>: SystemModel<T, N> {
     /// $\partial f/\partial x$ at `x`: $\Phi$ (discrete) or $F$ (continuous).
     fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>>;
@@ -318,6 +323,11 @@ pub trait MeasurementModel<T: Real, const N: usize, const M: usize> {
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
 /// - `M`: the measurement dimension.
+#[diagnostic::on_unimplemented(
+    message = "`{Self}` has no Jacobian: `MeasurementJacobian<{T}, {N}, {M}>` is not implemented",
+    label = "this filter linearizes: it needs H = ∂h/∂x",
+    note = "implement `MeasurementJacobian` for the model (return a constant H with `Lent::Borrowed`, one computed at x with `.into()`)"
+)]
 pub trait MeasurementJacobian<T: Real, const N: usize, const M: usize>:
     MeasurementModel<T, N, M>
 {
