@@ -4,6 +4,10 @@
 //! back through that constructor, so a deserialized value is validated exactly as a built
 //! one is: a covariance that is not positive definite, a non-finite matrix, an asymmetric
 //! noise covariance is a deserialization error naming the quantity, never a value.
+//!
+//! Floats are written by the serializer: with serde_json, enable its `float_roundtrip`
+//! feature so that every value reads back to the same bits (its default parser can miss the
+//! last one).
 
 use crate::{
     ContinuousLinearSystem, ContinuousNoise, DiscreteLinearSystem, DiscreteNoise, Estimate,
