@@ -53,6 +53,15 @@
 //! and factor and ends in one place: accept (commit) or refuse (nothing written).
 //! [`reference`](mod@reference) is the same filter written as the textbook writes it; the property tests
 //! hold every form to it. The product kernel and the factorizations live in [`linalg`].
+//!
+//! ## Features
+//!
+//! - `std` (default): the platform's math library through nalgebra and num-traits.
+//! - `alloc`: the `Vec`-based [`ForwardPass`] recorder and `rts_smooth` without `std`.
+//! - `serde` (`no_std` too): [`Estimate`], the linear models, [`LinearMeasurement`],
+//!   [`Step`] and [`FormKind`] serialize as their defining fields and deserialize through
+//!   their validating constructors (an indefinite covariance is an error naming it, never a
+//!   value). With serde_json, enable its `float_roundtrip` feature for bit-exact restores.
 #![no_std]
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
