@@ -5,6 +5,8 @@
 //! `-- 'kalman/predict\+update'`), then `python3 scripts/bench_ratios.py` for the medians
 //! and, per case, the ratios of each of estim's covariance forms to its textbook baseline
 //! and to the peers, and of every robust form to the weak rank-2m step.
+// Benchmark code: a failed step is a panic (the workspace's no-panic lints are for the libraries).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use criterion::{criterion_group, criterion_main};
 

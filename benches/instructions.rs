@@ -20,6 +20,8 @@
 //!
 //! `instructions ratios TYPE CASE [both|predict|update]` is the interleaved timer
 //! (`scripts/interleaved.py` runs it in several processes): see [`ratios`].
+// Benchmark code: a failed step is a panic (the workspace's no-panic lints are for the libraries).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 #[path = "estim/baseline.rs"]
 mod baseline;

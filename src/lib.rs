@@ -29,8 +29,6 @@
 //! # Ok(()) }
 //! ```
 #![no_std]
-#![deny(missing_docs)]
-#![forbid(unsafe_code)]
 
 #[cfg(feature = "std")]
 extern crate std;

@@ -2,6 +2,8 @@
 //!
 //! The zero-allocation test lives in its own binary (`tests/zero_alloc.rs`) because it
 //! installs a global allocator.
+// Test code: a failed step is a panic (the workspace's no-panic lints are for the libraries).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod augment;
 mod baseline;

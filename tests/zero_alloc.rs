@@ -6,6 +6,10 @@
 //!
 //! This binary holds a single test so no other test thread allocates concurrently; the
 //! counter is thread-local anyway.
+// Test code: a failed step is a panic (the workspace's no-panic lints are for the libraries).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+// The counting global allocator is the one `unsafe` of the workspace.
+#![allow(unsafe_code)]
 
 use estim::nalgebra::{SMatrix, SVector};
 use estim::prelude::*;

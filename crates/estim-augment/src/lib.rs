@@ -43,8 +43,6 @@
 //! [`ContinuousNoise`]: estim_core::ContinuousNoise
 //! [`LinearMeasurement`]: estim_core::LinearMeasurement
 #![no_std]
-#![deny(missing_docs)]
-#![forbid(unsafe_code)]
 
 #[cfg(feature = "std")]
 extern crate std;

@@ -58,20 +58,6 @@
 //! [`ProcessModel`]: estim_core::ProcessModel
 //! [`MeasurementModel`]: estim_core::MeasurementModel
 //! [`KalmanFilter`]: estim_core::KalmanFilter
-#![deny(missing_docs)]
-#![forbid(unsafe_code)]
-// Library code never panics: no unwrap/expect/panic!/todo!/unreachable! outside tests.
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::panic,
-        clippy::todo,
-        clippy::unimplemented,
-        clippy::unreachable
-    )
-)]
 
 mod chi2;
 mod error;

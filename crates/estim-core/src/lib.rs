@@ -63,20 +63,6 @@
 //!   their validating constructors (an indefinite covariance is an error naming it, never a
 //!   value). With serde_json, enable its `float_roundtrip` feature for bit-exact restores.
 #![no_std]
-#![deny(missing_docs)]
-#![forbid(unsafe_code)]
-// Library code never panics: no unwrap/expect/panic!/todo!/unreachable! outside tests.
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::panic,
-        clippy::todo,
-        clippy::unimplemented,
-        clippy::unreachable
-    )
-)]
 
 #[cfg(feature = "alloc")]
 extern crate alloc;

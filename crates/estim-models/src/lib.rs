@@ -11,19 +11,6 @@
 //! - [`constant_velocity_2d`]: planar constant-velocity motion with white acceleration,
 //!   discretized exactly (SPEC.md §2, the double integrator per axis).
 #![no_std]
-#![deny(missing_docs)]
-#![forbid(unsafe_code)]
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::panic,
-        clippy::todo,
-        clippy::unimplemented,
-        clippy::unreachable
-    )
-)]
 
 mod pendulum;
 mod tracking;

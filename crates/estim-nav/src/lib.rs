@@ -15,19 +15,6 @@
 //! files of SPEC.md §5.7; and [`design`], the three approaches of the design example run on
 //! a recording.
 #![cfg_attr(not(feature = "std"), no_std)]
-#![deny(missing_docs)]
-#![forbid(unsafe_code)]
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::unwrap_used,
-        clippy::expect_used,
-        clippy::panic,
-        clippy::todo,
-        clippy::unimplemented,
-        clippy::unreachable
-    )
-)]
 
 mod accelerometer;
 mod aiding;

@@ -7,7 +7,6 @@
 //! `panic_impl`". A successful build is therefore the strongest evidence a host-only
 //! toolchain can give that the core is `no_std` (no embedded target can be installed here).
 #![no_std]
-#![deny(missing_docs)]
 
 use estim_augment::{AugmentedSystem, ShapingSystem};
 use estim_core::prelude::*;
