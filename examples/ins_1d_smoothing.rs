@@ -19,8 +19,7 @@ use estim::nav::design::DesignParams;
 use estim::nav::sim::{self, Scenario};
 use estim::nav::{Ins1d, Mechanization, error_model, position_fix};
 use estim::prelude::*;
-use plot::{BoxError, Panel, draw, series};
-use plotters::style::RGBColor;
+use plot::{BoxError, Panel, Rgb, draw, series};
 use std::path::PathBuf;
 
 /// RTS smoothing of the aided INS.
@@ -117,10 +116,10 @@ fn main() -> Result<(), BoxError> {
     std::fs::create_dir_all(&cli.out_dir)?;
     let path = cli.out_dir.join("ins_1d_smoothing.svg");
     let (blue, red, grey, pink) = (
-        RGBColor(0, 110, 200),
-        RGBColor(200, 30, 60),
-        RGBColor(120, 170, 220),
-        RGBColor(240, 150, 150),
+        Rgb(0, 110, 200),
+        Rgb(200, 30, 60),
+        Rgb(120, 170, 220),
+        Rgb(240, 150, 150),
     );
     let filtered: Vec<Estimate<f64, 3>> = records.iter().map(|r| r.filtered).collect();
     let error = |e: &[Estimate<f64, 3>], i: usize| -> Vec<(f64, f64)> {

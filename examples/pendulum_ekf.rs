@@ -12,8 +12,7 @@ use clap::Parser;
 use estim::models::{Pendulum, PendulumSensor};
 use estim::nalgebra::{Matrix2, Vector1, Vector2};
 use estim::prelude::*;
-use plot::{BoxError, Panel, draw, series};
-use plotters::style::RGBColor;
+use plot::{BoxError, Panel, Rgb, draw, series};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -113,10 +112,10 @@ fn main() -> Result<(), BoxError> {
     std::fs::create_dir_all(&cli.out_dir)?;
     let path = cli.out_dir.join("pendulum.svg");
     let (black, blue, red, grey) = (
-        RGBColor(0, 0, 0),
-        RGBColor(0, 110, 200),
-        RGBColor(200, 30, 60),
-        RGBColor(150, 150, 150),
+        Rgb(0, 0, 0),
+        Rgb(0, 110, 200),
+        Rgb(200, 30, 60),
+        Rgb(150, 150, 150),
     );
     let t = &one.t;
     let err = |e: &[Estimate<f64, 2>]| -> Vec<(f64, f64)> {
@@ -166,12 +165,12 @@ fn main() -> Result<(), BoxError> {
                     series("RTS error", red, err(&one.smoothed).into_iter()),
                     series(
                         "RTS ±3σ",
-                        RGBColor(240, 150, 150),
+                        Rgb(240, 150, 150),
                         band(&one.smoothed, 3.0).into_iter(),
                     ),
                     series(
                         "",
-                        RGBColor(240, 150, 150),
+                        Rgb(240, 150, 150),
                         band(&one.smoothed, -3.0).into_iter(),
                     ),
                 ],

@@ -20,8 +20,7 @@ use estim::augment::{AugmentedSystem, ShapingSystem};
 use estim::models::constant_velocity_2d;
 use estim::nalgebra::{Matrix2, Matrix4, SMatrix, Vector2, Vector4};
 use estim::prelude::*;
-use plot::{BoxError, Panel, draw, series};
-use plotters::style::RGBColor;
+use plot::{BoxError, Panel, Rgb, draw, series};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -173,10 +172,10 @@ fn main() -> Result<(), BoxError> {
     let one = run(cli.seed)?;
     let t: Vec<f64> = (1..=STEPS).map(|s| s as f64 * DT).collect();
     let (blue, red, grey, pink) = (
-        RGBColor(0, 110, 200),
-        RGBColor(200, 30, 60),
-        RGBColor(120, 170, 220),
-        RGBColor(240, 150, 150),
+        Rgb(0, 110, 200),
+        Rgb(200, 30, 60),
+        Rgb(120, 170, 220),
+        Rgb(240, 150, 150),
     );
     let err = |e: &[(Vector4<f64>, Matrix4<f64>)]| -> Vec<(f64, f64)> {
         t.iter()
@@ -217,12 +216,8 @@ fn main() -> Result<(), BoxError> {
                         t.iter().copied().zip(nees_a.iter().copied()),
                     ),
                     series("naive", red, t.iter().copied().zip(nees_n.iter().copied())),
-                    series(
-                        "95% band",
-                        RGBColor(60, 160, 60),
-                        t.iter().map(|t| (*t, lo)),
-                    ),
-                    series("", RGBColor(60, 160, 60), t.iter().map(|t| (*t, hi))),
+                    series("95% band", Rgb(60, 160, 60), t.iter().map(|t| (*t, lo))),
+                    series("", Rgb(60, 160, 60), t.iter().map(|t| (*t, hi))),
                 ],
             },
         ],

@@ -35,6 +35,7 @@ extern crate std;
 
 pub use estim_augment as augment;
 /// The consistency tools (NEES/NIS tests, truth simulator, Monte Carlo harness); `std` only.
+/// Its SVG plots and progress bars come with this crate's `plot` and `progress` features.
 #[cfg(feature = "std")]
 pub use estim_consistency as consistency;
 pub use estim_core as core;

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 pub use estim::consistency::plot::Line as Series;
-use plotters::style::RGBColor;
+pub use estim::consistency::plot::Rgb;
 use std::path::Path;
 
 /// The examples' error type.
@@ -21,7 +21,7 @@ pub struct Panel<'a> {
 }
 
 /// A line (thinned for the figure); an empty label keeps it out of the legend.
-pub fn series(label: &str, color: RGBColor, points: impl Iterator<Item = (f64, f64)>) -> Series {
+pub fn series(label: &str, color: Rgb, points: impl Iterator<Item = (f64, f64)>) -> Series {
     estim::consistency::plot::line(label, color, points.collect())
 }
 
@@ -36,5 +36,5 @@ pub fn draw(path: &Path, panels: &[Panel<'_>]) -> Result<(), BoxError> {
             lines: p.lines.clone(),
         })
         .collect();
-    estim::consistency::plot::draw(path, &panels)
+    Ok(estim::consistency::plot::draw(path, &panels)?)
 }

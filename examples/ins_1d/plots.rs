@@ -1,22 +1,21 @@
 //! The lecture's figures, as SVG (plotters' SVG backend needs no fonts on the machine).
 
-use crate::plot::{Panel, Series, draw, series};
+use crate::plot::{Panel, Rgb, Series, draw, series};
 use estim::nav::design::Approach;
 use estim::nav::files::{InputRow, OutputRow, TruthRow};
-use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 type BoxError = Box<dyn std::error::Error>;
 
-const TRUTH: RGBColor = RGBColor(0, 0, 0);
-const MEASURED: RGBColor = RGBColor(170, 170, 170);
-const FILTERED: RGBColor = RGBColor(230, 120, 0);
-const OPEN: RGBColor = RGBColor(0, 110, 200);
-const CLOSED: RGBColor = RGBColor(200, 30, 60);
-const SIGMA: RGBColor = RGBColor(60, 160, 60);
-const SIGMA3: RGBColor = RGBColor(150, 90, 180);
+const TRUTH: Rgb = Rgb(0, 0, 0);
+const MEASURED: Rgb = Rgb(170, 170, 170);
+const FILTERED: Rgb = Rgb(230, 120, 0);
+const OPEN: Rgb = Rgb(0, 110, 200);
+const CLOSED: Rgb = Rgb(200, 30, 60);
+const SIGMA: Rgb = Rgb(60, 160, 60);
+const SIGMA3: Rgb = Rgb(150, 90, 180);
 
-fn color(a: Approach) -> RGBColor {
+fn color(a: Approach) -> Rgb {
     match a {
         Approach::FilteredInput => FILTERED,
         Approach::OpenLoop => OPEN,

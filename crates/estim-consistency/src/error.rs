@@ -32,12 +32,13 @@ pub enum Error {
         /// The degrees of freedom $k$.
         dof: f64,
     },
-    /// A plot could not be drawn or written.
+    /// A plot could not be drawn or written (the `plot` feature's functions only).
     #[error("plot {path}: {message}")]
     Plot {
         /// The file being written.
         path: PathBuf,
-        /// What the plotting backend reported.
+        /// What the plotting backend reported (its error's `Display`: plotters' error type
+        /// is not part of this crate's API).
         message: String,
     },
 }

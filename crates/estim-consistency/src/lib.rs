@@ -20,7 +20,18 @@
 //!   NIS per step against their intervals and the innovations' [`Whiteness`];
 //! - [`whiteness`](whiteness()): the normalized autocorrelation of an innovation sequence at lags
 //!   $1..L$ with its band $\pm z/\sqrt N$ and a portmanteau test;
-//! - [`plot_report`]: the averaged NEES and NIS over time with the χ² band, as SVG.
+//! - [`plot_report`] (feature `plot`): the averaged NEES and NIS over time with the χ²
+//!   band, as SVG.
+//!
+//! ## Features
+//!
+//! Both off by default, so the checks themselves compile no plotting or terminal stack:
+//!
+//! - `plot`: the [`plot`] module — [`plot_report`] and the SVG figures the
+//!   examples draw, through plotters' SVG backend (no fonts needed on the machine). Its API
+//!   is the crate's own: colours are `plot::Rgb`, failures [`Error::Plot`].
+//! - `progress`: [`MonteCarlo::progress`], a progress bar on stderr (indicatif) for long
+//!   checks.
 //!
 //! ```
 //! use estim_consistency::{KalmanStep, MonteCarlo};
@@ -58,11 +69,18 @@
 //! [`ProcessModel`]: estim_core::ProcessModel
 //! [`MeasurementModel`]: estim_core::MeasurementModel
 //! [`KalmanFilter`]: estim_core::KalmanFilter
+#![cfg_attr(feature = "plot", doc = "[`plot_report`]: plot::plot_report")]
+#![cfg_attr(feature = "plot", doc = "[`plot`]: mod@plot")]
+#![cfg_attr(not(feature = "plot"), doc = "[`plot_report`]: #features")]
+#![cfg_attr(not(feature = "plot"), doc = "[`plot`]: #features")]
+#![cfg_attr(feature = "progress", doc = "[`MonteCarlo::progress`]: MonteCarlo::progress")]
+#![cfg_attr(not(feature = "progress"), doc = "[`MonteCarlo::progress`]: #features")]
 
 mod chi2;
 mod error;
 mod metrics;
 mod monte_carlo;
+#[cfg(feature = "plot")]
 pub mod plot;
 mod sampler;
 mod truth;
@@ -75,6 +93,7 @@ pub use chi2::{
 pub use error::Error;
 pub use metrics::{nees, nis, standardized_innovation};
 pub use monte_carlo::{FilterUnderTest, KalmanStep, MonteCarlo, Report, StatisticSeries, run_rng};
+#[cfg(feature = "plot")]
 pub use plot::plot_report;
 pub use sampler::GaussianSampler;
 pub use truth::TruthSimulator;

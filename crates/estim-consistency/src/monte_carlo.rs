@@ -12,6 +12,7 @@ use estim_core::{
     CovarianceForm, Estimate, Innovation, Joseph, KalmanFilter, MeasurementJacobian,
     MeasurementModel, ProcessModel, Real,
 };
+#[cfg(feature = "progress")]
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::SVector;
 use rand::SeedableRng;
@@ -137,6 +138,7 @@ const BLOCK: usize = 64;
 
 /// Progress bars are drawn only for checks of at least this many filter steps
 /// ($K \times$ steps), when enabled.
+#[cfg(feature = "progress")]
 const LONG_RUN: usize = 1_000_000;
 
 /// A Monte Carlo consistency check of a filter against a simulated truth (SPEC.md §3).
@@ -173,9 +175,9 @@ const LONG_RUN: usize = 1_000_000;
 /// Runs execute in parallel on rayon's current thread pool (call [`run`](Self::run) inside
 /// `ThreadPool::install` to choose one). The result is bit-identical for a given seed
 /// whatever the number of threads: each run depends only on `(seed, i)`, and the sums are
-/// taken in run order. A progress bar (indicatif, on stderr) is drawn when enabled with
-/// [`progress`](Self::progress) and the check has at least a million filter steps; it is
-/// off by default, so tests stay silent.
+/// taken in run order. With the `progress` feature, a progress bar (indicatif, on stderr)
+/// is drawn when enabled with `progress(true)` and the check has at least a million filter
+/// steps; it is off by default, so tests stay silent.
 ///
 /// Defaults: $K = 100$ runs, $T = 100$ steps, a measurement every step, seed 0,
 /// $c$ = [`DEFAULT_CONFIDENCE`], 50 % of steps required inside the interval, 10 whiteness
@@ -200,6 +202,7 @@ pub struct MonteCarlo<T: Real, const N: usize, const M: usize, P, H> {
     confidence: f64,
     required_fraction: f64,
     whiteness_lags: usize,
+    #[cfg(feature = "progress")]
     progress: bool,
 }
 
@@ -240,6 +243,7 @@ where
             confidence: DEFAULT_CONFIDENCE,
             required_fraction: 0.5,
             whiteness_lags: 10,
+            #[cfg(feature = "progress")]
             progress: false,
         })
     }
@@ -290,6 +294,8 @@ where
     }
 
     /// Draws a progress bar on stderr for long checks (at least a million filter steps).
+    /// Only with the `progress` feature (indicatif).
+    #[cfg(feature = "progress")]
     pub fn progress(mut self, show: bool) -> Self {
         self.progress = show;
         self
@@ -344,6 +350,7 @@ where
         self.validate()?;
         let steps = self.steps;
         let measurements = steps / self.measure_every;
+        #[cfg(feature = "progress")]
         let bar = if self.progress && self.runs.saturating_mul(steps) >= LONG_RUN {
             let bar =
                 ProgressBar::with_draw_target(Some(self.runs as u64), ProgressDrawTarget::stderr());
@@ -370,6 +377,7 @@ where
                 .into_par_iter()
                 .map(|i| {
                     let series = self.one_run(i, &make_filter);
+                    #[cfg(feature = "progress")]
                     bar.inc(1);
                     series
                 })
@@ -392,6 +400,7 @@ where
             }
             start = end;
         }
+        #[cfg(feature = "progress")]
         bar.finish_and_clear();
 
         let k = self.runs as f64;

@@ -1,5 +1,8 @@
 //! Plots of a Monte Carlo check, as SVG (plotters' SVG backend: no fonts needed on the
-//! machine).
+//! machine). Only with the `plot` feature.
+//!
+//! The API is the crate's own: colours are [`Rgb`] and failures [`Error::Plot`], so a
+//! caller does not depend on plotters' types (or its version).
 
 use crate::{Error, Report, StatisticSeries};
 use plotters::prelude::*;
@@ -8,9 +11,20 @@ use std::path::Path;
 /// At most this many points per line: enough for a 1200-px-wide figure, small files.
 const MAX_POINTS: usize = 1500;
 
-const AVERAGE: RGBColor = RGBColor(0, 110, 200);
-const BOUND: RGBColor = RGBColor(200, 30, 60);
-const EXPECTED: RGBColor = RGBColor(90, 90, 90);
+const AVERAGE: Rgb = Rgb(0, 110, 200);
+const BOUND: Rgb = Rgb(200, 30, 60);
+const EXPECTED: Rgb = Rgb(90, 90, 90);
+
+/// An opaque sRGB colour of a [`Line`]: red, green and blue, 0–255 each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Rgb(pub u8, pub u8, pub u8);
+
+impl Rgb {
+    /// The backend's colour.
+    fn to_backend(self) -> RGBColor {
+        RGBColor(self.0, self.1, self.2)
+    }
+}
 
 /// One line of a [`Panel`].
 #[derive(Debug, Clone, PartialEq)]
@@ -18,14 +32,14 @@ pub struct Line {
     /// Legend text; empty: the line stays out of the legend (the second of a ± pair).
     pub label: String,
     /// Its colour.
-    pub color: RGBColor,
+    pub color: Rgb,
     /// Its points $(x, y)$.
     pub points: Vec<(f64, f64)>,
 }
 
 /// A line from `points`, thinned to at most 1500 points (the last kept): enough for a
 /// 1200-px-wide figure, small files.
-pub fn line(label: impl Into<String>, color: RGBColor, points: Vec<(f64, f64)>) -> Line {
+pub fn line(label: impl Into<String>, color: Rgb, points: Vec<(f64, f64)>) -> Line {
     let stride = points.len().div_ceil(MAX_POINTS).max(1);
     let mut thinned: Vec<(f64, f64)> = points.iter().copied().step_by(stride).collect();
     if let Some(last) = points.last()
@@ -90,11 +104,20 @@ fn statistic_panel(name: &str, s: &StatisticSeries, runs: usize) -> Panel {
 }
 
 /// Draws `panels` stacked vertically (1200 × 420 px each) into the SVG file `path`: the one
-/// plotting mechanism of the workspace, used by [`plot_report`] and by the examples.
+/// plotting mechanism of the workspace, used by [`plot_report`] and by the examples. The
+/// file's directory must exist.
 ///
 /// # Errors
-/// The backend's error if the figure cannot be drawn or written.
-pub fn draw(path: &Path, panels: &[Panel]) -> Result<(), Box<dyn std::error::Error>> {
+/// [`Error::Plot`] with the backend's message if the figure cannot be drawn or written.
+pub fn draw(path: &Path, panels: &[Panel]) -> Result<(), Error> {
+    draw_svg(path, panels).map_err(|e| Error::Plot {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// [`draw`] with plotters' own error.
+fn draw_svg(path: &Path, panels: &[Panel]) -> Result<(), DrawingAreaErrorKind<std::io::Error>> {
     let height = 420 * panels.len() as u32;
     let root = SVGBackend::new(path, (1200, height)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -131,7 +154,7 @@ pub fn draw(path: &Path, panels: &[Panel]) -> Result<(), Box<dyn std::error::Err
             .label_style(("sans-serif", 15))
             .draw()?;
         for l in &panel.lines {
-            let style = ShapeStyle::from(&l.color).stroke_width(2);
+            let style = ShapeStyle::from(&l.color.to_backend()).stroke_width(2);
             let drawn = chart.draw_series(LineSeries::new(l.points.iter().copied(), style))?;
             // A line without a label (the second bound) stays out of the legend.
             if !l.label.is_empty() {
@@ -196,8 +219,5 @@ pub fn plot_report(report: &Report, path: &Path, title: &str) -> Result<(), Erro
             lines,
         });
     }
-    draw(path, &panels).map_err(|e| Error::Plot {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })
+    draw(path, &panels)
 }
