@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Make LaTeX in Rust doc comments survive rustdoc's Markdown before KaTeX sees it.
+r"""Make LaTeX in Rust doc comments survive rustdoc's Markdown before KaTeX sees it.
 
 Markdown treats a backslash before ASCII punctuation as an escape, so `\\` (a matrix row
 break), `\,` and `\{` reach KaTeX as `\`, `,` and `{`. Inside $…$ and $$…$$ this script
@@ -9,7 +9,12 @@ underscore after punctuation (`P^-_{k}`), which Markdown could read as emphasis.
 escapes the notes' equation numbers `[19]` as `\[19\]` so they are not read as links.
 Idempotent: already-doubled backslashes are left alone.
 
-Usage: scripts/fix_doc_math.py FILE...
+Usage: scripts/fix_doc_math.py [--check] FILE...
+
+With --check nothing is written: every doc-comment line the script would change is listed
+as FILE:LINE with the line as it would become, as is math left open at the end of a doc
+block, and the exit status is 1 if there is any (`.ci/run` runs it over crates/, src/ and
+examples/).
 """
 import re
 import string
@@ -95,27 +100,64 @@ def process_line(body, state):
     return "".join(out)
 
 
+def fix_file(path):
+    """The fixed text of `path` and the problems found: (line number, message) pairs."""
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    lines = text.split("\n")
+    problems = []
+    state = {"display": False, "inline": False}
+    in_code = False
+    for k, line in enumerate(lines):
+        m = re.match(r"^(\s*(?:///|//!)\s?)(.*)$", line)
+        if not m:
+            # k is the 1-based number of the doc block's last line.
+            if state["display"] or state["inline"]:
+                problems.append((k, "math not closed in its doc block"))
+            state["display"] = state["inline"] = False
+            in_code = False
+            continue
+        prefix, body = m.groups()
+        if body.lstrip().startswith("```"):
+            in_code = not in_code
+            continue
+        if in_code:
+            continue
+        fixed = prefix + process_line(body, state)
+        if fixed != line:
+            problems.append((k + 1, "would become: " + fixed.strip()))
+        lines[k] = fixed
+    if state["display"] or state["inline"]:
+        problems.append((len(lines), "math not closed in its doc block"))
+    return "\n".join(lines), text, problems
+
+
 def main():
-    for path in sys.argv[1:]:
-        lines = open(path).read().split("\n")
-        state = {"display": False, "inline": False}
-        in_code = False
-        for k, line in enumerate(lines):
-            m = re.match(r"^(\s*(?:///|//!)\s?)(.*)$", line)
-            if not m:
-                if state["display"] or state["inline"]:
-                    print(f"warning: {path}:{k}: math not closed in its doc block", file=sys.stderr)
-                state["display"] = state["inline"] = False
-                continue
-            prefix, body = m.groups()
-            if body.lstrip().startswith("```"):
-                in_code = not in_code
-                continue
-            if in_code:
-                continue
-            lines[k] = prefix + process_line(body, state)
-        open(path, "w").write("\n".join(lines))
+    args = sys.argv[1:]
+    check = "--check" in args
+    paths = [a for a in args if a != "--check"]
+    if not paths:
+        print(__doc__.strip(), file=sys.stderr)
+        return 2
+    found = 0
+    for path in paths:
+        fixed, text, problems = fix_file(path)
+        for line, message in problems:
+            stream = sys.stdout if check else sys.stderr
+            if check or message.startswith("math"):
+                print(f"{path}:{line}: {message}", file=stream)
+        found += len(problems)
+        if not check and fixed != text:
+            with open(path, "w", encoding="utf-8") as f:
+                f.write(fixed)
+    if check and found:
+        print(
+            f"{found} doc-comment line(s) need scripts/fix_doc_math.py (run it on the files)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

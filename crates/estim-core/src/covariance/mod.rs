@@ -16,9 +16,10 @@
 //! check their pivots ($D > 0$, $\mathrm{diag}\\,S > 0$, finite).
 //!
 //! A vector measurement with a full $R$ is decorrelated for the factored forms:
-//! $R = U_R D_R U_R^\mathsf{T}$, $z' = U_R^{-1} z$, $H' = U_R^{-1} H$, and the components of
-//! $z'$ are processed one by one with variances $D_R$ (SPEC.md §6). $Q_d$ is factored
-//! $Q_d = G_q D_q G_q^\mathsf{T}$ once per distinct $Q_d$ (the factor is cached).
+//! $R = U_R D_R U_R^\mathsf{T}$, $z^{\prime} = U_R^{-1} z$, $H^{\prime} = U_R^{-1} H$, and
+//! the components of $z^{\prime}$ are processed one by one with variances $D_R$ (SPEC.md
+//! §6). $Q_d$ is factored $Q_d = G_q D_q G_q^\mathsf{T}$ once per distinct $Q_d$ (the factor
+//! is cached).
 
 use crate::linalg::{
     PsdFactor, Udu, ensure_noise_covariance, entry_sum, first_non_finite, is_finite, psd_factor,
@@ -212,9 +213,10 @@ pub trait CovarianceFactor<T: Real, const N: usize>:
     ) -> Result<Innovation<T, M>, Error>;
 }
 
-/// A vector measurement as independent scalar ones (SPEC.md §6): $H' = U_R^{-1} H$,
-/// $\nu' = U_R^{-1}\nu$, variances $D_R$ with $R = U_R D_R U_R^\mathsf{T}$; a diagonal $R$ is
-/// taken as it is (and a selector $H$ stays one).
+/// A vector measurement as independent scalar ones (SPEC.md §6):
+/// $H^{\prime} = U_R^{-1} H$, $\nu^{\prime} = U_R^{-1}\nu$, variances $D_R$ with
+/// $R = U_R D_R U_R^\mathsf{T}$; a diagonal $R$ is taken as it is (and a selector $H$ stays
+/// one).
 pub(crate) struct Scalars<T: Real, const N: usize, const M: usize> {
     pub(crate) h: SMatrix<T, M, N>,
     pub(crate) variances: SVector<T, M>,
@@ -277,9 +279,9 @@ impl<T: Real, const N: usize, const M: usize> Scalars<T, N, M> {
     }
 
     /// Component `c` against the state updated so far by `dx`: its residual
-    /// $\nu'_c - h'_c\,\delta x$ and variance $r_c$, after checking that its innovation
-    /// variance $r_c + f \cdot v$ ($= h P h^\mathsf{T} + r_c$) is positive and finite and that
-    /// $r_c > 0$ (a noiseless component would leave $P^+$ singular).
+    /// $\nu^{\prime}\_c - h^{\prime}\_c\\,\delta x$ and variance $r_c$, after checking that
+    /// its innovation variance $r_c + f \cdot v$ ($= h P h^\mathsf{T} + r_c$) is positive and
+    /// finite and that $r_c > 0$ (a noiseless component would leave $P^+$ singular).
     ///
     /// # Errors
     /// [`Error::NotPositiveDefinite`] for [`Quantity::InnovationCovariance`] or

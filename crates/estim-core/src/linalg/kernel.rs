@@ -16,7 +16,7 @@ fn block_rows<T>() -> usize {
 }
 
 /// The product kernel of the filters: for every column `j < C` of a result, the sums
-/// $s_{ij} = \sum_k a_{ik}\, b(k, j)$, handed to `out(i, j, s_ij)`, for all rows `i`, or,
+/// $s_{ij} = \sum_k a_{ik}\\, b(k, j)$, handed to `out(i, j, s_ij)`, for all rows `i`, or,
 /// with `lower`, for the rows of the blocks of [`block_rows`] rows that hold rows `i ≥ j`
 /// (a block straddling the diagonal also yields a few `i < j`, which `out` skips).
 ///
