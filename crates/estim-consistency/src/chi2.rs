@@ -1,6 +1,8 @@
 //! χ² quantiles and the acceptance intervals of the NEES and NIS tests (SPEC.md §3).
 
 use crate::Error;
+use crate::display::{Num, Percent};
+use core::fmt;
 use estim_core::params::{positive, require};
 use statrs::distribution::{ChiSquared, ContinuousCDF, Normal, StudentsT};
 
@@ -106,6 +108,10 @@ pub fn student_t_quantile_two_sided(confidence: f64, dof: f64) -> Result<f64, Er
 
 /// A two-sided acceptance interval $[r_1, r_2]$ for a statistic at a confidence level $c$:
 /// under the hypothesis, $P(r_1 \le \bar\epsilon \le r_2) = c$.
+///
+/// Displayed as `[r1, r2] at c %`, the bounds with the formatter's precision (in full
+/// without one): `format!("{:.2}", AcceptanceInterval::averaged(2, 50, 0.95)?)` is
+/// `[1.48, 2.59] at 95 %`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AcceptanceInterval {
     /// $r_1$.
@@ -159,5 +165,42 @@ impl AcceptanceInterval {
     #[inline]
     pub fn contains(&self, x: f64) -> bool {
         self.lower <= x && x <= self.upper
+    }
+}
+
+impl fmt::Display for AcceptanceInterval {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let p = f.precision();
+        write!(
+            f,
+            "[{}, {}] at {} %",
+            Num(self.lower, p),
+            Num(self.upper, p),
+            Percent(self.confidence)
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn acceptance_interval_displays_its_bounds_and_confidence() {
+        let interval = AcceptanceInterval {
+            lower: 1.5,
+            upper: 2.625,
+            confidence: 0.95,
+        };
+        assert_eq!(interval.to_string(), "[1.5, 2.625] at 95 %");
+        assert_eq!(format!("{interval:.2}"), "[1.50, 2.62] at 95 %");
+        let averaged = AcceptanceInterval::averaged(2, 50, 0.95).unwrap();
+        assert_eq!(format!("{averaged:.2}"), "[1.48, 2.59] at 95 %");
+        let bonferroni = AcceptanceInterval {
+            lower: 2.84,
+            upper: 22.37,
+            confidence: 0.983,
+        };
+        assert_eq!(format!("{bonferroni:.1}"), "[2.8, 22.4] at 98.3 %");
     }
 }

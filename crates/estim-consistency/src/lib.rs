@@ -56,12 +56,14 @@
 //!     .seed(7)
 //!     .run(|x0| Ok(KalmanStep::new(*x0, process, sensor)))?;
 //! assert!(report.nees_passes() && report.nis_passes());
+//! // The summary (`Display`): runs, verdicts, intervals and the share of steps inside.
+//! println!("{report:.2}");
+//! // Or any part of it.
 //! println!(
-//!     "NEES {:.2} in [{:.2}, {:.2}] at {:.0} % of the steps",
+//!     "NEES {:.2}, {:.0} % of the steps in {:.2}",
 //!     report.nees.time_average(),
-//!     report.nees.interval.lower,
-//!     report.nees.interval.upper,
 //!     100.0 * report.nees.fraction_inside(),
+//!     report.nees.interval,
 //! );
 //! # Ok(()) }
 //! ```
@@ -73,10 +75,14 @@
 #![cfg_attr(feature = "plot", doc = "[`plot`]: mod@plot")]
 #![cfg_attr(not(feature = "plot"), doc = "[`plot_report`]: #features")]
 #![cfg_attr(not(feature = "plot"), doc = "[`plot`]: #features")]
-#![cfg_attr(feature = "progress", doc = "[`MonteCarlo::progress`]: MonteCarlo::progress")]
+#![cfg_attr(
+    feature = "progress",
+    doc = "[`MonteCarlo::progress`]: MonteCarlo::progress"
+)]
 #![cfg_attr(not(feature = "progress"), doc = "[`MonteCarlo::progress`]: #features")]
 
 mod chi2;
+mod display;
 mod error;
 mod metrics;
 mod monte_carlo;

@@ -3,10 +3,12 @@
 //! (SPEC.md §3; Bar-Shalom, Li & Kirubarajan 2001, §5.4.2).
 
 use crate::chi2::check_confidence;
+use crate::display::{Num, Percent, Precise, verdict};
 use crate::{
     AcceptanceInterval, DEFAULT_CONFIDENCE, Error, TruthSimulator, Whiteness,
     standardized_innovation, student_t_quantile_two_sided,
 };
+use core::fmt;
 use estim_core::params::{positive, require};
 use estim_core::{
     CovarianceForm, Estimate, Innovation, Joseph, KalmanFilter, MeasurementJacobian,
@@ -518,6 +520,11 @@ where
 }
 
 /// One averaged statistic over time — the NEES or the NIS — with its acceptance interval.
+///
+/// Displayed as one line with both parts of its verdict ([`passes`](Self::passes)), the
+/// statistics with the formatter's precision (in full without one):
+/// `d = 2: mean 2.12 in [1.76, 2.24] at 95 %; 95.0 % of 100 steps in [1.48, 2.59] at 95 %
+/// (50 % required): pass` (the NEES of the crate-level example, `{:.2}`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct StatisticSeries {
     /// Its degrees of freedom per run: $n$ for the NEES, $m$ for the NIS.
@@ -600,6 +607,19 @@ impl StatisticSeries {
 }
 
 /// The result of a [`MonteCarlo`] check.
+///
+/// Displayed as a short summary: the runs, steps and overall verdict, then one line for the
+/// NEES, one for the NIS (as [`StatisticSeries`] displays them) and one per whiteness
+/// component (as [`Whiteness`] does), the statistics with the formatter's precision (in
+/// full without one). `println!("{report:.2}")` in the crate-level example (50 runs of a
+/// constant-velocity tracker, seed 7) prints
+///
+/// ```text
+/// Monte Carlo check, 50 runs of 100 steps (seed 7): pass
+/// NEES d = 2: mean 2.12 in [1.76, 2.24] at 95 %; 95.0 % of 100 steps in [1.48, 2.59] at 95 % (50 % required): pass
+/// NIS d = 1: mean 1.00 in [0.96, 1.04] at 95 %; 91.0 % of 100 updates in [0.65, 1.43] at 95 % (50 % required): pass
+/// whiteness of component 0: white: Q = 6.02 within the 95 % χ²(10) limit 18.31; 0 of 10 lags outside ±0.03 (K = 50, N = 100)
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Report {
     /// The number of runs $K$.
@@ -637,5 +657,163 @@ impl Report {
     /// (0.983 makes the three together a 95 % test, by Bonferroni).
     pub fn passes(&self) -> bool {
         self.nees_passes() && self.nis_passes() && self.whiteness_passes()
+    }
+}
+
+impl StatisticSeries {
+    /// The display line, `unit` naming the times (steps, updates).
+    fn write_line(&self, f: &mut fmt::Formatter<'_>, unit: &str) -> fmt::Result {
+        let p = f.precision();
+        let (mean, band) = (self.mean_passes(), self.band_passes());
+        let outcome = match (mean, band) {
+            (true, true) => "pass",
+            (false, true) => "FAIL (mean)",
+            (true, false) => "FAIL (band)",
+            (false, false) => "FAIL (mean, band)",
+        };
+        write!(
+            f,
+            "d = {}: mean {} {} {}; {:.1} % of {} {unit} in {} ({} % required): {outcome}",
+            self.dof,
+            Num(self.time_average(), p),
+            if mean { "in" } else { "outside" },
+            Precise(&self.mean_interval, p),
+            100.0 * self.fraction_inside(),
+            self.average.len(),
+            Precise(&self.interval, p),
+            Percent(self.required_fraction),
+        )
+    }
+}
+
+impl fmt::Display for StatisticSeries {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.write_line(f, "steps")
+    }
+}
+
+impl fmt::Display for Report {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let p = f.precision();
+        let failed: Vec<&str> = [
+            ("NEES", self.nees_passes()),
+            ("NIS", self.nis_passes()),
+            ("whiteness", self.whiteness_passes()),
+        ]
+        .into_iter()
+        .filter_map(|(name, passes)| (!passes).then_some(name))
+        .collect();
+        write!(
+            f,
+            "Monte Carlo check, {} runs of {} steps (seed {}): {}",
+            self.runs,
+            self.nees.average.len(),
+            self.seed,
+            verdict(failed.is_empty()),
+        )?;
+        if !failed.is_empty() {
+            write!(f, " ({})", failed.join(", "))?;
+        }
+        f.write_str("\nNEES ")?;
+        self.nees.write_line(f, "steps")?;
+        f.write_str("\nNIS ")?;
+        self.nis.write_line(f, "updates")?;
+        if self.whiteness.is_empty() {
+            f.write_str("\nwhiteness: not tested")?;
+        }
+        for (j, w) in self.whiteness.iter().enumerate() {
+            write!(f, "\nwhiteness of component {j}: {}", Precise(w, p))?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn series(average: Vec<f64>, run_averages: Vec<f64>) -> StatisticSeries {
+        StatisticSeries {
+            dof: 2,
+            time: (1..=average.len()).map(|k| k as f64 * 0.1).collect(),
+            average,
+            interval: AcceptanceInterval {
+                lower: 1.5,
+                upper: 2.5,
+                confidence: 0.95,
+            },
+            run_averages,
+            mean_interval: AcceptanceInterval {
+                lower: 1.875,
+                upper: 2.125,
+                confidence: 0.95,
+            },
+            required_fraction: 0.5,
+        }
+    }
+
+    fn report() -> Report {
+        Report {
+            runs: 4,
+            seed: 7,
+            nees: series(vec![1.25, 2.0, 2.25, 2.5], vec![1.75, 2.0, 2.25, 2.0]),
+            nis: StatisticSeries {
+                dof: 1,
+                ..series(vec![1.0, 3.0], vec![2.5, 2.5, 2.5, 2.5])
+            },
+            whiteness: vec![Whiteness {
+                autocorrelation: vec![0.5, 0.0],
+                band: 0.25,
+                statistic: 4.5,
+                threshold: 5.991,
+                samples: 2,
+                sequences: 4,
+                confidence: 0.95,
+            }],
+        }
+    }
+
+    #[test]
+    fn statistic_series_displays_both_parts_of_its_verdict() {
+        let s = series(vec![1.25, 2.0, 2.25, 2.5], vec![1.75, 2.0, 2.25, 2.0]);
+        assert_eq!(
+            s.to_string(),
+            "d = 2: mean 2 in [1.875, 2.125] at 95 %; 75.0 % of 4 steps in [1.5, 2.5] at 95 % \
+             (50 % required): pass"
+        );
+        let off = series(vec![1.25, 3.0], vec![2.5, 2.5]);
+        assert_eq!(
+            format!("{off:.2}"),
+            "d = 2: mean 2.50 outside [1.88, 2.12] at 95 %; 0.0 % of 2 steps in [1.50, 2.50] \
+             at 95 % (50 % required): FAIL (mean, band)"
+        );
+    }
+
+    #[test]
+    fn report_displays_a_summary() {
+        assert_eq!(
+            format!("{:.2}", report()),
+            "Monte Carlo check, 4 runs of 4 steps (seed 7): FAIL (NIS)\n\
+             NEES d = 2: mean 2.00 in [1.88, 2.12] at 95 %; 75.0 % of 4 steps in [1.50, 2.50] \
+             at 95 % (50 % required): pass\n\
+             NIS d = 1: mean 2.50 outside [1.88, 2.12] at 95 %; 0.0 % of 2 updates in \
+             [1.50, 2.50] at 95 % (50 % required): FAIL (mean, band)\n\
+             whiteness of component 0: white: Q = 4.50 within the 95 % χ²(2) limit 5.99; \
+             1 of 2 lags outside ±0.25 (K = 4, N = 2)"
+        );
+        let skipped = Report {
+            whiteness: Vec::new(),
+            nis: report().nees,
+            ..report()
+        };
+        assert_eq!(
+            skipped.to_string(),
+            "Monte Carlo check, 4 runs of 4 steps (seed 7): pass\n\
+             NEES d = 2: mean 2 in [1.875, 2.125] at 95 %; 75.0 % of 4 steps in [1.5, 2.5] at \
+             95 % (50 % required): pass\n\
+             NIS d = 2: mean 2 in [1.875, 2.125] at 95 %; 75.0 % of 4 updates in [1.5, 2.5] at \
+             95 % (50 % required): pass\n\
+             whiteness: not tested"
+        );
     }
 }

@@ -4,6 +4,8 @@
 
 use crate::Error;
 use crate::chi2::{check_confidence, chi_square_quantile, normal_quantile_two_sided};
+use crate::display::{Num, Percent};
+use core::fmt;
 use estim_core::params::require;
 
 /// The normalized autocorrelation of a sequence $y_0, \dots, y_{N-1}$ at lags
@@ -56,6 +58,11 @@ pub fn autocorrelation(sequence: &[f64], max_lag: usize) -> Result<Vec<f64>, Err
 /// - Verdict: the Ljung–Box-type portmanteau statistic for the uncentred autocorrelation,
 ///   $$Q = K \sum_{\ell=1}^L \frac{N^2}{N-\ell}\\,\bar\rho_\ell^2 \sim \chi^2(L),$$
 ///   passes when $Q \le \chi^2_c(L)$: one test at level $1 - c$ for all lags together.
+///
+/// Displayed as one line with the verdict, $Q$ against its limit, and the lags outside the
+/// band, the statistics with the formatter's precision (in full without one):
+/// `white: Q = 6.02 within the 95 % χ²(10) limit 18.31; 0 of 10 lags outside ±0.03
+/// (K = 50, N = 100)` (the crate-level example's innovations, `{:.2}`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Whiteness {
     /// $\bar\rho_\ell$ for $\ell = 1..L$ (index $\ell - 1$).
@@ -146,4 +153,60 @@ impl Whiteness {
 pub fn whiteness(sequence: &[f64], max_lag: usize, confidence: f64) -> Result<Whiteness, Error> {
     let rho = autocorrelation(sequence, max_lag)?;
     Whiteness::from_autocorrelation(rho, sequence.len(), 1, confidence)
+}
+
+impl fmt::Display for Whiteness {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let p = f.precision();
+        let (verdict, relation) = if self.passes() {
+            ("white", "within")
+        } else {
+            ("not white", "above")
+        };
+        write!(
+            f,
+            "{verdict}: Q = {} {relation} the {} % χ²({}) limit {}; {} of {} lags outside ±{} \
+             (K = {}, N = {})",
+            Num(self.statistic, p),
+            Percent(self.confidence),
+            self.lags(),
+            Num(self.threshold, p),
+            self.outside_band(),
+            self.lags(),
+            Num(self.band, p),
+            self.sequences,
+            self.samples,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn example(statistic: f64) -> Whiteness {
+        Whiteness {
+            autocorrelation: vec![0.01, -0.03, 0.005],
+            band: 0.0196,
+            statistic,
+            threshold: 7.8147,
+            samples: 500,
+            sequences: 20,
+            confidence: 0.95,
+        }
+    }
+
+    #[test]
+    fn whiteness_displays_its_verdict_and_statistics() {
+        assert_eq!(
+            format!("{:.2}", example(3.5)),
+            "white: Q = 3.50 within the 95 % χ²(3) limit 7.81; 1 of 3 lags outside ±0.02 \
+             (K = 20, N = 500)"
+        );
+        assert_eq!(
+            example(9.25).to_string(),
+            "not white: Q = 9.25 above the 95 % χ²(3) limit 7.8147; 1 of 3 lags outside \
+             ±0.0196 (K = 20, N = 500)"
+        );
+    }
 }
