@@ -7,6 +7,7 @@ doubles every backslash that precedes punctuation (`\\` becomes `\\\\`), and tur
 prime `'` into `^{\prime}` (rustdoc's smart punctuation would make it ’), and escapes an
 underscore after punctuation (`P^-_{k}`), which Markdown could read as emphasis. Outside math it
 escapes the notes' equation numbers `[19]` as `\[19\]` so they are not read as links.
+Inline code spans are left as they are (a `$` in one opens no math).
 Idempotent: already-doubled backslashes are left alone.
 
 Usage: scripts/fix_doc_math.py [--check] FILE...
@@ -93,8 +94,20 @@ def process_line(body, state):
             out.append("$")
             i += 1
             continue
-        j = body.find("$", i)
-        j = len(body) if j < 0 else j
+        if body[i] == "`":
+            # An inline code span is Markdown's verbatim, and KaTeX leaves <code> alone: a
+            # `$` in it opens no math. Unclosed on its line, the backticks are plain text.
+            run = len(body[i:]) - len(body[i:].lstrip("`"))
+            close = re.compile(r"(?<!`)" + "`" * run + r"(?!`)")
+            m = close.search(body, i + run)
+            if m:
+                out.append(body[i : m.end()])
+                i = m.end()
+            else:
+                out.append(body[i : i + run])
+                i += run
+            continue
+        j = min((k for k in (body.find("$", i), body.find("`", i)) if k >= 0), default=len(body))
         out.append(fix_text(body[i:j]))
         i = j
     return "".join(out)
