@@ -263,7 +263,7 @@ impl<T: Real> Discretizer<T> for VanLoan {
     }
 }
 
-/// [`FirstOrder`]'s $(\Phi, Q_d) = (I + F\,dt,\ W\,dt)$.
+/// [`FirstOrder`]'s $(\Phi, Q_d) = (I + F\\,dt,\ W\\,dt)$.
 #[inline]
 fn euler<T: Real, const N: usize>(
     f: &SMatrix<T, N, N>,
@@ -273,7 +273,7 @@ fn euler<T: Real, const N: usize>(
     (SMatrix::<T, N, N>::identity() + f * dt, w * dt)
 }
 
-/// [`Trapezoid`]'s $\Phi = I + \bar F dt$, $Q_d = \tfrac12(\Phi W_0 \Phi^\mathsf{T} + W_1)\,dt$.
+/// [`Trapezoid`]'s $\Phi = I + \bar F dt$, $Q_d = \tfrac12(\Phi W_0 \Phi^\mathsf{T} + W_1)\\,dt$.
 #[inline]
 fn trapezoid_rule<T: Real, const N: usize>(
     f: &SMatrix<T, N, N>,
@@ -311,7 +311,7 @@ fn finished_matrices<T: Real, const N: usize>(
 
 /// First-order discretization of a time-invariant $(F, W = G Q G^\mathsf{T})$ over `dt`,
 /// on the matrices themselves (SPEC.md §2; see [`FirstOrder`]):
-/// $$\Phi = I + F\,dt,\qquad Q_d = W\,dt.$$
+/// $$\Phi = I + F\\,dt,\qquad Q_d = W\\,dt.$$
 ///
 /// ```
 /// use nalgebra::Matrix2;
@@ -340,7 +340,7 @@ pub fn first_order<T: Real, const N: usize>(
 
 /// The trapezoid rule of the notes for a time-invariant $(F, W = G Q G^\mathsf{T})$ over
 /// `dt` (SPEC.md §2; see [`Trapezoid`]):
-/// $$\Phi = I + F\,dt,\qquad Q_d = \tfrac12\left(\Phi W \Phi^\mathsf{T} + W\right) dt.$$
+/// $$\Phi = I + F\\,dt,\qquad Q_d = \tfrac12\left(\Phi W \Phi^\mathsf{T} + W\right) dt.$$
 ///
 /// # Errors
 /// As [`first_order`].
@@ -356,7 +356,7 @@ pub fn trapezoid<T: Real, const N: usize>(
 
 /// Van Loan's exact discretization of a time-invariant $(F, W = G Q G^\mathsf{T})$ over
 /// `dt`, on the matrices themselves (SPEC.md §2; see [`VanLoan`] for the method):
-/// $$\Phi = e^{F dt},\qquad Q_d = \int_0^{dt} e^{F s}\, W\, e^{F^\mathsf{T} s}\, ds,$$
+/// $$\Phi = e^{F dt},\qquad Q_d = \int_0^{dt} e^{F s}\\, W\\, e^{F^\mathsf{T} s}\\, ds,$$
 /// from the exponential of $\begin{bmatrix} -F & W \\\\ 0 & F^\mathsf{T}\end{bmatrix} dt$.
 /// $Q_d$ is returned exactly symmetric.
 ///
