@@ -30,6 +30,48 @@ use rand_chacha::ChaCha8Rng;
 /// [`measure`](Self::measure). The same seed and the same calls give bit-identical
 /// trajectories.
 ///
+/// It needs only $h$ and $R$ of the measurement, so a model with no Jacobian (what a
+/// sigma-point filter needs, and nothing more) runs here as it is — a range-bearing radar:
+///
+/// ```
+/// use estim_consistency::TruthSimulator;
+/// use estim_core::{DiscreteLinearSystem, DiscreteNoise, Estimate, Lent, MeasurementModel};
+/// use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+///
+/// struct RangeBearing {
+///     r: Matrix2<f64>,
+/// }
+/// impl MeasurementModel<f64, 4, 2> for RangeBearing {
+///     fn measurement(&self, x: &Vector4<f64>) -> Vector2<f64> {
+///         Vector2::new(x[0].hypot(x[1]), x[1].atan2(x[0]))
+///     }
+///     fn noise_covariance(&self) -> Lent<'_, Matrix2<f64>> {
+///         Lent::Borrowed(&self.r)
+///     }
+/// }
+///
+/// # fn main() -> Result<(), estim_core::Error> {
+/// let dt = 1.0;
+/// let mut phi = Matrix4::identity();
+/// phi[(0, 2)] = dt;
+/// phi[(1, 3)] = dt;
+/// let process = (
+///     DiscreteLinearSystem::new(phi)?,
+///     DiscreteNoise::new(Matrix4::from_diagonal(&Vector4::new(0.0, 0.0, 0.01, 0.01)))?,
+/// );
+/// let radar = RangeBearing { r: Matrix2::new(25.0, 0.0, 0.0, 1e-6) };
+/// let start = Estimate::new(Vector4::new(3000.0, 4000.0, -20.0, 5.0), Matrix4::identity())?;
+/// let mut truth = TruthSimulator::from_seed(process, radar, &start, 42)?;
+/// for _ in 0..10 {
+///     truth.step(dt)?;
+/// }
+/// let z = truth.measure()?;
+/// let range = truth.state()[0].hypot(truth.state()[1]);
+/// assert!((z[0] - range).abs() < 25.0, "within 5 σ of the true range");
+/// # Ok(())
+/// # }
+/// ```
+///
 /// # Generic parameters
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
