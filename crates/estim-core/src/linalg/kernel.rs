@@ -30,7 +30,7 @@ pub(crate) fn product_columns<T: Real, const R: usize, const K: usize, const C: 
     lower: bool,
     mut out: impl FnMut(usize, usize, T),
 ) {
-    columns::<T, R, K, C, false>(a, &b, lower, R, C, |i, j, s| {
+    columns::<T, R, K, C, false>(a, &b, lower, |i, j, s| {
         out(i, j, s);
         -T::zero()
     });
@@ -50,7 +50,7 @@ pub(crate) fn product_columns_checked<T: Real, const R: usize, const K: usize, c
     lower: bool,
     out: impl FnMut(usize, usize, T) -> T,
 ) -> T {
-    columns::<T, R, K, C, true>(a, &b, lower, R, C, out)
+    columns::<T, R, K, C, true>(a, &b, lower, out)
 }
 
 /// The kernel behind [`product_columns`] and [`product_columns_checked`] (`CHECK`: sum the
@@ -60,8 +60,6 @@ fn columns<T: Real, const R: usize, const K: usize, const C: usize, const CHECK:
     a: &SMatrix<T, R, K>,
     b: &impl Fn(usize, usize) -> T,
     lower: bool,
-    rows: usize,
-    cols: usize,
     mut out: impl FnMut(usize, usize, T) -> T,
 ) -> T {
     let block = block_rows::<T>();
@@ -78,14 +76,12 @@ fn columns<T: Real, const R: usize, const K: usize, const C: usize, const CHECK:
             }
         }
     };
-    for j in 0..C.min(cols) {
-        let mut b0 = if lower { j / block } else { 0 };
-        while b0 < full && b0 * block < rows {
+    for j in 0..C {
+        for b0 in (if lower { j / block } else { 0 })..full {
             let r0 = b0 * block;
             emit(r0, block, j, &block_sums::<T, R, K>(a, b, j, r0, block));
-            b0 += 1;
         }
-        if rem > 0 && full * block < rows {
+        if rem > 0 {
             let r0 = full * block;
             emit(r0, rem, j, &block_sums::<T, R, K>(a, b, j, r0, rem));
         }
