@@ -856,3 +856,101 @@ fn command_line_refuses_unknown_covariance_form() {
     );
     assert!(!rec.exists());
 }
+
+/// Line numbers are physical lines, whatever ends them (`\n`, `\r\n`, a lone `\r`, mixed),
+/// with a BOM, blank lines and a quoted field spanning lines before the problem; a row with
+/// more fields than the header (a decimal comma) is refused, not shifted; and the line of
+/// every accepted row is recorded for problems found later, by the filter.
+#[test]
+fn reader_reports_physical_lines_and_strict_field_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let read = |name: &str, content: &[u8]| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, content).unwrap();
+        files::read_recording(&path, 100.0)
+    };
+    let line_of = |r: Result<files::Recording, files::FileError>| match r {
+        Err(files::FileError::Invalid { line, problem, .. }) => (line, problem.to_string()),
+        other => panic!("expected a refusal, got {other:?}"),
+    };
+    let cases: [(&str, &[u8], u64, &str); 10] = [
+        (
+            "lf_blank",
+            b"t,accel,pos\n0,0,\n\n\n0.01,abc,\n",
+            5,
+            "\"abc\" is not a number",
+        ),
+        (
+            "cr_blank",
+            b"t,accel,pos\r0,0,\r\r0.01,abc,\r",
+            4,
+            "\"abc\" is not a number",
+        ),
+        (
+            "crlf",
+            b"t,accel,pos\r\n0,0,\r\n0.01,abc,\r\n",
+            3,
+            "\"abc\" is not a number",
+        ),
+        (
+            "cr",
+            b"t,accel,pos\r0,0,\r0.01,abc,\r",
+            3,
+            "\"abc\" is not a number",
+        ),
+        (
+            "mixed",
+            b"t,accel,pos\n0,0,\r\n0.01,0,\r0.02,abc,\n",
+            4,
+            "\"abc\" is not a number",
+        ),
+        (
+            "bom_blank",
+            b"\xef\xbb\xbft,accel,pos\r\n\r\n0,0,\r\n\r\n0.01,x,\r\n",
+            5,
+            "\"x\" is not a number",
+        ),
+        (
+            "quoted_multiline",
+            b"t,accel,pos,note\n0,0,,\"two\nlines\"\n0.01,abc,,\n",
+            4,
+            "\"abc\" is not a number",
+        ),
+        (
+            "decimal_comma",
+            b"t,accel,pos\n0,0,\n0.01,1,5,2.0\n",
+            3,
+            "long row: 4 fields where the header has 3",
+        ),
+        (
+            "trailing_separator",
+            b"t,accel,pos\n0,0,,\n",
+            2,
+            "long row: 4 fields",
+        ),
+        (
+            "blank_then_missing",
+            b"\n\nt,accel\n0,1\n",
+            3,
+            "missing column \"pos\"",
+        ),
+    ];
+    for (name, content, line, problem) in cases {
+        let (got, message) = line_of(read(name, content));
+        assert_eq!(got, line, "{name}: {message}");
+        assert!(
+            message.contains(problem),
+            "{name}: {message:?} lacks {problem:?}"
+        );
+    }
+    // Accepted files: each row's physical line, for the filter's refusals.
+    let ok = read(
+        "ok",
+        b"t,accel,pos\r\n0,0,1\r\n\r\n0.01,0,\r0.02,0,\"1.5\"\n",
+    )
+    .unwrap();
+    assert_eq!(ok.lines, vec![2, 4, 5]);
+    assert_eq!(ok.rows.len(), 3);
+    assert_eq!(ok.rows[2].pos, Some(1.5));
+    assert_eq!(ok.line(7), 5);
+}

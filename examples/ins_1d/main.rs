@@ -257,11 +257,13 @@ fn run(cli: &Cli) -> Result<(), BoxError> {
     }
     if let Some(input) = &cli.input {
         let output = cli.output.as_deref().ok_or("--input needs --output FILE")?;
-        let rows = files::read_input(input, p.fs)?;
+        let recording = files::read_recording(input, p.fs)?;
+        let rows = &recording.rows;
         let start = Instant::now();
         let approach = Approach::from(cli.mode);
-        let estimates = design::run(&rows, &p, approach)
-            .map_err(|e| format!("{}: line {}: {e}", input.display(), e.row + 2))?;
+        // A filter-stage refusal is reported at the physical line of its row.
+        let estimates = design::run(rows, &p, approach)
+            .map_err(|e| format!("{}: line {}: {e}", input.display(), recording.line(e.row)))?;
         let elapsed = start.elapsed();
         files::write_output(output, &estimates)?;
         println!(

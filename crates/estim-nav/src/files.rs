@@ -68,6 +68,15 @@ pub enum Problem {
         /// Fields in the row.
         found: usize,
     },
+    /// A row has more fields than the header: a decimal comma (`0,01`) or a stray
+    /// separator, which would otherwise shift every later column.
+    #[error("long row: {found} fields where the header has {expected} (a decimal comma?)")]
+    LongRow {
+        /// Fields in the header.
+        expected: usize,
+        /// Fields in the row.
+        found: usize,
+    },
     /// A field is not a number.
     #[error("column {column:?}: {text:?} is not a number")]
     Unparsable {
@@ -135,15 +144,148 @@ pub enum FileError {
 /// The tolerance on the time step of an input file, s (SPEC.md §5.7).
 pub const TIME_STEP_TOLERANCE: f64 = 1e-6;
 
+/// The physical lines of a byte stream, found as the bytes pass through: `\n`, `\r\n` and a
+/// lone `\r` each end a line. Holds only the lines not yet passed by the reader
+/// ([`LineBreaks::line_at`]), so its memory does not grow with the file.
+#[derive(Debug)]
+struct LineBreaks {
+    /// The lines not yet passed: the byte offset where each starts (for a line after a
+    /// `\r\n`, the offset of the `\n`, where the CSV reader may place a record), the offset of
+    /// its first byte, and whether it is empty (its first byte ends it).
+    starts: std::collections::VecDeque<(u64, u64, bool)>,
+    /// Bytes seen so far.
+    seen: u64,
+    /// The last byte seen was `\r` (a following `\n` belongs to the same break).
+    after_cr: bool,
+    /// Lines passed so far.
+    passed: u64,
+    /// Whether the last line passed is empty.
+    passed_empty: bool,
+    /// The stream starts with a UTF-8 byte-order mark, which the CSV reader drops before
+    /// it counts bytes: its offsets are 3 short of the stream's.
+    bom: bool,
+}
+
+impl Default for LineBreaks {
+    fn default() -> Self {
+        Self {
+            starts: [(0, 0, false)].into(),
+            seen: 0,
+            after_cr: false,
+            passed: 0,
+            passed_empty: false,
+            bom: false,
+        }
+    }
+}
+
+impl LineBreaks {
+    fn scan(&mut self, bytes: &[u8]) {
+        if self.seen == 0 && bytes.starts_with(b"\xef\xbb\xbf") {
+            self.bom = true;
+        }
+        for (i, &c) in bytes.iter().enumerate() {
+            let at = self.seen + i as u64;
+            match c {
+                // `\r\n`: one break, counted at the `\r` (the CSV reader may place the next
+                // record at the `\n`).
+                b'\n' if self.after_cr => {
+                    self.after_cr = false;
+                    if let Some(last) = self.starts.back_mut() {
+                        last.1 = at + 1;
+                    }
+                }
+                b'\n' | b'\r' => {
+                    // A line whose first byte ends it is empty.
+                    if let Some(last) = self.starts.back_mut()
+                        && last.1 == at
+                    {
+                        last.2 = true;
+                    }
+                    self.starts.push_back((at + 1, at + 1, false));
+                    self.after_cr = c == b'\r';
+                }
+                _ => self.after_cr = false,
+            }
+        }
+        self.seen += bytes.len() as u64;
+    }
+
+    /// The 1-based physical line of a record the CSV reader places at byte `offset`: the
+    /// line holding that byte, or, when that line is empty (the reader counts blank lines
+    /// into the record after them), the first non-empty line after it. Offsets must be
+    /// asked for in increasing order (the records of a reader are).
+    fn line_at(&mut self, offset: u64) -> u64 {
+        let offset = if self.bom { offset + 3 } else { offset };
+        while let Some(&(start, _, empty)) = self.starts.front() {
+            let skip_blank = self.passed_empty && self.passed > 0;
+            if start <= offset || skip_blank {
+                self.starts.pop_front();
+                self.passed += 1;
+                self.passed_empty = empty;
+            } else {
+                break;
+            }
+        }
+        self.passed.max(1)
+    }
+}
+
+/// A reader that counts the physical line breaks of what passes through it.
+struct Counting<R> {
+    inner: R,
+    breaks: std::rc::Rc<std::cell::RefCell<LineBreaks>>,
+}
+
+impl<R: io::Read> io::Read for Counting<R> {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.breaks.borrow_mut().scan(&buf[..n]);
+        Ok(n)
+    }
+}
+
+/// A recording read from a file: its rows and, for each, the physical line it was read
+/// from (what an editor shows), so that a problem found later — by the filter — is
+/// reported where it is in the file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    /// The rows, in file order.
+    pub rows: Vec<InputRow>,
+    /// The 1-based line of each row (the header is on line 1 or later, after blank lines).
+    pub lines: Vec<u64>,
+}
+
+impl Recording {
+    /// The line of row `index` (the last row's line past the end; 1 for an empty recording).
+    pub fn line(&self, index: usize) -> u64 {
+        self.lines
+            .get(index)
+            .or(self.lines.last())
+            .copied()
+            .unwrap_or(1)
+    }
+}
+
 /// Reads an input file (SPEC.md §5.7): a header naming at least `t`, `accel` and `pos` (in
 /// any order; other columns are ignored), then one row per accelerometer sample with times
 /// strictly increasing and spaced by $1/F_s$ within [`TIME_STEP_TOLERANCE`]; `pos` empty
-/// where there is no fix.
+/// where there is no fix. Every row has exactly the header's number of fields.
 ///
 /// # Errors
 /// [`FileError::Io`] if the file cannot be read; [`FileError::Invalid`] naming the line and
 /// the [`Problem`] otherwise.
 pub fn read_input(path: &Path, fs: f64) -> Result<Vec<InputRow>, FileError> {
+    Ok(read_recording(path, fs)?.rows)
+}
+
+/// [`read_input`] with the physical line of every row ([`Recording`]). Lines are counted
+/// in the bytes themselves: `\n`, `\r\n` and a lone `\r` each end a line, a blank line
+/// counts, and a record with a quoted field spanning lines is at the line where it starts.
+///
+/// # Errors
+/// As [`read_input`].
+pub fn read_recording(path: &Path, fs: f64) -> Result<Recording, FileError> {
     let invalid = |line: u64, problem: Problem| FileError::Invalid {
         path: path.to_path_buf(),
         line,
@@ -153,55 +295,60 @@ pub fn read_input(path: &Path, fs: f64) -> Result<Vec<InputRow>, FileError> {
         path: path.to_path_buf(),
         source,
     })?;
+    let breaks = std::rc::Rc::new(std::cell::RefCell::new(LineBreaks::default()));
+    let counting = Counting {
+        inner: io::BufReader::new(file),
+        breaks: breaks.clone(),
+    };
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
         .trim(csv::Trim::All)
-        .from_reader(io::BufReader::new(file));
-    let mut records = reader.records();
-    let malformed = |e: csv::Error| {
-        let line = e.position().map_or(1, |p| p.line());
-        match e.kind() {
-            csv::ErrorKind::Io(_) => FileError::Io {
-                path: path.to_path_buf(),
-                source: io::Error::other(e.to_string()),
-            },
-            _ => FileError::Invalid {
-                path: path.to_path_buf(),
-                line,
-                problem: Problem::Malformed(e.to_string()),
-            },
-        }
+        .from_reader(counting);
+    let line_of = |byte: u64| breaks.borrow_mut().line_at(byte);
+    let malformed = |e: csv::Error| match e.kind() {
+        csv::ErrorKind::Io(_) => FileError::Io {
+            path: path.to_path_buf(),
+            source: io::Error::other(e.to_string()),
+        },
+        _ => FileError::Invalid {
+            path: path.to_path_buf(),
+            line: e.position().map_or(1, |p| line_of(p.byte())),
+            problem: Problem::Malformed(e.to_string()),
+        },
     };
+    let mut records = reader.records();
     let header = match records.next() {
         None => return Err(invalid(1, Problem::Empty)),
         Some(r) => r.map_err(malformed)?,
     };
+    let header_line = header.position().map_or(1, |p| line_of(p.byte()));
     let column = |name: &'static str| {
         header
             .iter()
             .position(|h| h == name)
-            .ok_or_else(|| invalid(1, Problem::MissingColumn(name)))
+            .ok_or_else(|| invalid(header_line, Problem::MissingColumn(name)))
     };
     let (ct, ca, cp) = (column("t")?, column("accel")?, column("pos")?);
     let width = header.len();
     let expected_dt = 1.0 / fs;
     let mut rows = Vec::new();
+    let mut lines = Vec::new();
     let mut previous: Option<f64> = None;
     for record in records {
         let record = record.map_err(malformed)?;
-        let line = record.position().map_or(0, |p| p.line());
+        let line = record.position().map_or(0, |p| line_of(p.byte()));
         if record.len() == 1 && record.get(0) == Some("") {
             continue; // a blank line
         }
-        if record.len() < width {
-            return Err(invalid(
-                line,
-                Problem::ShortRow {
-                    expected: width,
-                    found: record.len(),
-                },
-            ));
+        if record.len() != width {
+            let (expected, found) = (width, record.len());
+            let problem = if found < width {
+                Problem::ShortRow { expected, found }
+            } else {
+                Problem::LongRow { expected, found }
+            };
+            return Err(invalid(line, problem));
         }
         let field = |index: usize, name: &'static str| -> Result<Option<f64>, FileError> {
             let text = record.get(index).unwrap_or("");
@@ -252,11 +399,12 @@ pub fn read_input(path: &Path, fs: f64) -> Result<Vec<InputRow>, FileError> {
         }
         previous = Some(t);
         rows.push(InputRow { t, accel, pos });
+        lines.push(line);
     }
     if rows.is_empty() {
-        return Err(invalid(2, Problem::NoRows));
+        return Err(invalid(header_line + 1, Problem::NoRows));
     }
-    Ok(rows)
+    Ok(Recording { rows, lines })
 }
 
 /// Writes `path` atomically: `write` fills a temporary file in the same directory, which
