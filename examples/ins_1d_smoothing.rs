@@ -66,7 +66,7 @@ fn main() -> Result<(), BoxError> {
             pass.update(&fix, &Vector1::new(z - ins.nominal().p))?;
         }
         nominal.push(ins.nominal());
-        ins.propagate(&r.accel, dt);
+        ins.propagate(&r.accel, dt)?;
     }
     let records = pass.into_records();
     let smoothed = rts_smooth(&records)?;

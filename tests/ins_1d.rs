@@ -954,3 +954,76 @@ fn reader_reports_physical_lines_and_strict_field_counts() {
     assert_eq!(ok.rows[2].pos, Some(1.5));
     assert_eq!(ok.line(7), 5);
 }
+
+/// A finite input whose integration overflows is refused at its line, naming the nominal
+/// solution, in every mode, with nothing written (it used to be written as `inf` with exit
+/// 0); a fix of 1e308 is refused naming the NIS, not S.
+#[test]
+fn command_line_refuses_an_input_that_overflows_the_solution() {
+    let dir = tempfile::tempdir().unwrap();
+    let huge: String = std::iter::once("t,accel,pos".to_string())
+        .chain((0..150).map(|k| format!("{:.2},1.7976931348623157e308,", k as f64 * 0.01)))
+        .map(|l| l + "\n")
+        .collect();
+    let cases = [
+        (
+            "filtered-input",
+            huge.clone(),
+            "line 3: row 1 (t = 0.01 s): the computed nominal navigation solution is not finite",
+        ),
+        (
+            "open-loop",
+            huge.clone(),
+            "line 101: row 99 (t = 0.99 s): the computed nominal navigation solution is not finite",
+        ),
+        (
+            "closed-loop",
+            huge,
+            "line 101: row 99 (t = 0.99 s): the computed nominal navigation solution is not finite",
+        ),
+        (
+            "closed-loop",
+            "t,accel,pos\n0.00,0,1e308\n0.01,0,\n".to_string(),
+            "line 2: row 0 (t = 0 s): the computed normalized innovation squared (NIS) is not finite",
+        ),
+    ];
+    for (k, (mode, content, expected)) in cases.into_iter().enumerate() {
+        let input = dir.path().join(format!("in{k}.csv"));
+        std::fs::write(&input, content).unwrap();
+        let output = dir.path().join(format!("out{k}.csv"));
+        let (ok, stderr) = cli(&[
+            "--input",
+            input.to_str().unwrap(),
+            "--output",
+            output.to_str().unwrap(),
+            "--mode",
+            mode,
+        ]);
+        assert!(!ok, "{mode}: accepted");
+        assert!(
+            stderr.contains(expected),
+            "{mode}: {stderr:?} lacks {expected:?}"
+        );
+        assert!(!output.exists(), "{mode}: output written");
+    }
+}
+
+/// The aiding loop is unchanged, bit for bit, by a propagation whose mechanization
+/// overflows (the filter's predict, which succeeded, is not committed either).
+#[test]
+fn a_propagation_that_overflows_leaves_the_aiding_loop_unchanged() {
+    let params = DesignParams::default();
+    let mut filter = aided_filter(&params, Compensation::ClosedLoop).unwrap();
+    filter.propagate(&0.1, 0.01).unwrap();
+    let (estimate, nominal) = (filter.error_estimate(), filter.mechanization().nominal());
+    let time = filter.filter().time();
+    assert!(matches!(
+        filter.propagate(&f64::MAX, 2.0),
+        Err(Error::NonFiniteResult {
+            quantity: Quantity::NominalSolution
+        })
+    ));
+    assert_eq!(filter.error_estimate(), estimate);
+    assert_eq!(filter.mechanization().nominal(), nominal);
+    assert_eq!(filter.filter().time(), time);
+}

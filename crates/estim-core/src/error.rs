@@ -32,6 +32,8 @@ pub enum Quantity {
     NormalizedInnovation,
     /// A filter's time $t$.
     Time,
+    /// The nominal solution of an aided navigation system (its mechanization's state).
+    NominalSolution,
 }
 
 impl Quantity {
@@ -51,6 +53,7 @@ impl Quantity {
             Quantity::TimeStep => "time step dt",
             Quantity::NormalizedInnovation => "normalized innovation squared (NIS)",
             Quantity::Time => "filter time t",
+            Quantity::NominalSolution => "nominal navigation solution",
         }
     }
 }

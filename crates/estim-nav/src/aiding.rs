@@ -24,7 +24,11 @@ pub trait Mechanization<T: Real, const N: usize> {
     type Solution;
 
     /// Integrates the nominal solution over `dt` with `input` held over the interval.
-    fn propagate(&mut self, input: &Self::Input, dt: T);
+    ///
+    /// # Errors
+    /// [`Error::NonFiniteResult`] for [`Quantity::NominalSolution`] when the integration
+    /// overflows (a finite but enormous input); the solution is then unchanged.
+    fn propagate(&mut self, input: &Self::Input, dt: T) -> Result<(), Error>;
 
     /// The nominal solution corrected by an error estimate: truth ≈ nominal + δx̂ (open-loop
     /// output, SPEC.md §5.5 approach 2). With δx̂ = 0 it is the nominal solution itself.
@@ -32,7 +36,11 @@ pub trait Mechanization<T: Real, const N: usize> {
 
     /// Feeds an error estimate back into the nominal solution (closed loop, SPEC.md §5.5
     /// approach 3): afterwards the nominal solution is the corrected one.
-    fn feed_back(&mut self, error: &SVector<T, N>);
+    ///
+    /// # Errors
+    /// [`Error::NonFiniteResult`] for [`Quantity::NominalSolution`] when the correction
+    /// overflows; the solution is then unchanged.
+    fn feed_back(&mut self, error: &SVector<T, N>) -> Result<(), Error>;
 }
 
 /// How the error estimate corrects the nominal solution (SPEC.md §5.5).
@@ -136,9 +144,12 @@ where
     /// # Errors
     /// As [`KalmanFilter::predict`]; then nothing has changed.
     pub fn propagate(&mut self, input: &Mech::Input, dt: T) -> Result<(), Error> {
-        // The fallible half first, so that a failure changes nothing.
-        self.filter.predict(&self.process, dt)?;
-        self.mechanization.propagate(input, dt);
+        // Both halves can fail: the filter's predict runs on a copy, committed only when
+        // the mechanization (which changes nothing when it fails) has succeeded too.
+        let mut next = self.filter;
+        next.predict(&self.process, dt)?;
+        self.mechanization.propagate(input, dt)?;
+        self.filter = next;
         Ok(())
     }
 
@@ -159,12 +170,14 @@ where
     {
         ensure_finite(z, Quantity::Measurement)?;
         ensure_finite(expected, Quantity::PredictedMeasurement)?;
-        let innovation = self.filter.update(sensor, &(z - expected))?;
+        let mut next = self.filter;
+        let innovation = next.update(sensor, &(z - expected))?;
         if self.compensation == Compensation::ClosedLoop {
-            self.mechanization.feed_back(self.filter.state());
+            self.mechanization.feed_back(next.state())?;
             // Zero is finite: this cannot fail.
-            self.filter.set_state(SVector::zeros())?;
+            next.set_state(SVector::zeros())?;
         }
+        self.filter = next;
         Ok(innovation)
     }
 

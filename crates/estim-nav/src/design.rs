@@ -219,7 +219,7 @@ pub fn run(
             let mut lowpass =
                 LowPass::butterworth(params.lowpass_hz, params.fs).map_err(|e| at(0, e))?;
             let mut ins = Ins1d::new(params.p0, params.v0, 1.0).map_err(|e| at(0, e))?;
-            for r in rows {
+            for (k, r) in rows.iter().enumerate() {
                 let nav = ins.nominal();
                 out.push(OutputRow {
                     t: r.t,
@@ -228,7 +228,8 @@ pub fn run(
                     b: nav.b,
                     sigma: None,
                 });
-                ins.propagate(&lowpass.filter(r.accel), dt);
+                ins.propagate(&lowpass.filter(r.accel), dt)
+                    .map_err(|e| at(k, e))?;
             }
         }
         Approach::OpenLoop | Approach::ClosedLoop => {

@@ -4,7 +4,9 @@
 use crate::{AccelerometerSpec, Mechanization};
 use estim_augment::{AugmentedSystem, ShapingSystem};
 use estim_core::params::{finite, positive, require};
-use estim_core::{ContinuousLinearSystem, ContinuousNoise, Error, LinearMeasurement, Real};
+use estim_core::{
+    ContinuousLinearSystem, ContinuousNoise, Error, LinearMeasurement, Quantity, Real,
+};
 use nalgebra::{Matrix1, Matrix2, Matrix2x1, SVector};
 
 /// The error-state model of the 1-D INS (SPEC.md §5.3), state $x = [\delta p, \delta v, b]$,
@@ -111,12 +113,16 @@ impl<T: Real> Mechanization<T, 3> for Ins1d<T> {
     type Input = T;
     type Solution = NavSolution1d<T>;
 
-    fn propagate(&mut self, accel: &T, dt: T) {
+    fn propagate(&mut self, accel: &T, dt: T) -> Result<(), Error> {
         let a = *accel - self.nav.b;
         let half = T::lit(0.5);
-        self.nav.p += self.nav.v * dt + half * a * dt * dt;
-        self.nav.v += a * dt;
-        self.nav.b *= self.bias_decay;
+        let next = NavSolution1d {
+            p: self.nav.p + self.nav.v * dt + half * a * dt * dt,
+            v: self.nav.v + a * dt,
+            b: self.nav.b * self.bias_decay,
+        };
+        self.nav = finite_solution(next)?;
+        Ok(())
     }
 
     fn corrected(&self, error: &SVector<T, 3>) -> NavSolution1d<T> {
@@ -127,7 +133,19 @@ impl<T: Real> Mechanization<T, 3> for Ins1d<T> {
         }
     }
 
-    fn feed_back(&mut self, error: &SVector<T, 3>) {
-        self.nav = self.corrected(error);
+    fn feed_back(&mut self, error: &SVector<T, 3>) -> Result<(), Error> {
+        self.nav = finite_solution(self.corrected(error))?;
+        Ok(())
+    }
+}
+
+/// `nav` if every component is finite, else the overflow named.
+fn finite_solution<T: Real>(nav: NavSolution1d<T>) -> Result<NavSolution1d<T>, Error> {
+    if nav.p.is_finite() && nav.v.is_finite() && nav.b.is_finite() {
+        Ok(nav)
+    } else {
+        Err(Error::NonFiniteResult {
+            quantity: Quantity::NominalSolution,
+        })
     }
 }
