@@ -257,22 +257,55 @@ fn run(cli: &Cli) -> Result<(), BoxError> {
     }
     if let Some(input) = &cli.input {
         let output = cli.output.as_deref().ok_or("--input needs --output FILE")?;
-        let recording = files::read_recording(input, p.fs)?;
-        let rows = &recording.rows;
-        let start = Instant::now();
+        // Streaming: each row is read, filtered and written before the next is read, so
+        // memory does not grow with the recording (the plot, if asked for, keeps the
+        // estimates). The output is written atomically: nothing is left on a refusal.
+        let reader = files::InputReader::open(input, p.fs)?;
         let approach = Approach::from(cli.mode);
-        // A filter-stage refusal is reported at the physical line of its row.
-        let estimates = design::run(rows, &p, approach)
-            .map_err(|e| format!("{}: line {}: {e}", input.display(), recording.line(e.row)))?;
+        let mut runner = design::Runner::new(&p, approach)?;
+        let keep = cli.plot.is_some();
+        let mut estimates = Vec::new();
+        let mut refusal: Option<BoxError> = None;
+        let mut rows = 0usize;
+        let start = Instant::now();
+        let written = files::write_atomic(output, |w| {
+            writeln!(w, "{}", files::OUTPUT_HEADER)?;
+            for item in reader {
+                let (line, row) = item.map_err(|e| {
+                    refusal = Some(e.into());
+                    std::io::Error::other("refused")
+                })?;
+                // A filter-stage refusal is reported at the physical line of its row.
+                let estimate = runner.step(&row).map_err(|error| {
+                    let at = design::RunError {
+                        row: rows,
+                        t: row.t,
+                        error,
+                    };
+                    refusal = Some(format!("{}: line {line}: {at}", input.display()).into());
+                    std::io::Error::other("refused")
+                })?;
+                files::write_output_row(w, &estimate)?;
+                if keep {
+                    estimates.push(estimate);
+                }
+                rows += 1;
+            }
+            Ok(())
+        });
+        if let Some(e) = refusal {
+            return Err(e);
+        }
+        written?;
         let elapsed = start.elapsed();
-        files::write_output(output, &estimates)?;
         println!(
-            "{} ({} covariance): {} rows in {:.3} ms ({:.2e} samples/s); wrote {}",
+            "{} ({} covariance): {} rows in {:.3} ms ({:.2e} samples/s, reading and writing \
+             included); wrote {}",
             approach.name(),
             p.covariance,
-            rows.len(),
+            rows,
             elapsed.as_secs_f64() * 1e3,
-            rows.len() as f64 / elapsed.as_secs_f64(),
+            rows as f64 / elapsed.as_secs_f64(),
             output.display()
         );
         if let Some(dir) = &cli.plot {

@@ -10,7 +10,7 @@ use crate::{
 use estim_core::params::{finite, positive};
 use estim_core::{
     ContinuousLinearSystem, ContinuousNoise, CovarianceForm, Discretized, Error, FormKind, Joseph,
-    Method, SquareRoot, Ud,
+    LinearMeasurement, Method, SquareRoot, Ud,
 };
 use nalgebra::{Matrix3, Vector1, Vector3};
 
@@ -187,13 +187,7 @@ pub fn aided_filter_with<F: CovarianceForm>(
     )
 }
 
-/// Runs `approach` over `rows` (SPEC.md §5.6): for each row, aid with its fix (if any),
-/// feed back in closed loop, emit the estimate with $\sigma = \sqrt{\mathrm{diag}\\\\,P^+}$,
-/// then propagate with its accelerometer sample. Approach 1 low-pass filters the samples
-/// and integrates them with the same mechanization; its σ are `None`.
-///
-/// Approaches 2 and 3 run the error filter in the covariance form `params.covariance`
-/// (SPEC.md §6), one generic loop for every form.
+/// Runs `approach` over `rows` (SPEC.md §5.6): a [`Runner`] stepped over every row.
 ///
 /// # Errors
 /// [`RunError`] naming the row whose step failed: an invalid parameter (row 0), or the
@@ -211,77 +205,126 @@ pub fn run(
         t: rows.get(row).map_or(f64::NAN, |r| r.t),
         error,
     };
-    params.validate().map_err(|e| at(0, e))?;
-    let dt = 1.0 / params.fs;
-    let mut out = Vec::with_capacity(rows.len());
-    match approach {
-        Approach::FilteredInput => {
-            let mut lowpass =
-                LowPass::butterworth(params.lowpass_hz, params.fs).map_err(|e| at(0, e))?;
-            let mut ins = Ins1d::new(params.p0, params.v0, 1.0).map_err(|e| at(0, e))?;
-            for (k, r) in rows.iter().enumerate() {
-                let nav = ins.nominal();
-                out.push(OutputRow {
-                    t: r.t,
-                    p: nav.p,
-                    v: nav.v,
-                    b: nav.b,
-                    sigma: None,
-                });
-                ins.propagate(&lowpass.filter(r.accel), dt)
-                    .map_err(|e| at(k, e))?;
-            }
-        }
-        Approach::OpenLoop | Approach::ClosedLoop => {
-            let compensation = if approach == Approach::OpenLoop {
-                Compensation::OpenLoop
-            } else {
-                Compensation::ClosedLoop
-            };
-            let result = match params.covariance {
-                FormKind::Joseph => aided_loop(rows, params, compensation, Joseph, &mut out),
-                FormKind::Ud => aided_loop(rows, params, compensation, Ud, &mut out),
-                FormKind::SquareRoot => {
-                    aided_loop(rows, params, compensation, SquareRoot, &mut out)
-                }
-            };
-            result.map_err(|(k, e)| at(k, e))?;
-        }
-    }
-    Ok(out)
+    let mut runner = Runner::new(params, approach).map_err(|e| at(0, e))?;
+    rows.iter()
+        .enumerate()
+        .map(|(k, r)| runner.step(r).map_err(|e| at(k, e)))
+        .collect()
 }
 
-/// The loop of SPEC.md §5.6 for approaches 2 and 3 with the error filter in the form `F`,
-/// appending one row to `out` per input row; on failure, the row index and the error.
-fn aided_loop<F: CovarianceForm>(
-    rows: &[InputRow],
-    params: &DesignParams,
-    compensation: Compensation,
-    form: F,
-    out: &mut Vec<OutputRow>,
-) -> Result<(), (usize, Error)> {
-    let dt = 1.0 / params.fs;
-    let mut filter = aided_filter_with(params, compensation, form).map_err(|e| (0, e))?;
-    let fix = position_fix(params.sigma_p).map_err(|e| (0, e))?;
-    for (k, r) in rows.iter().enumerate() {
+/// One approach of SPEC.md §5.6 stepped row by row, so that a recording streams through it
+/// (memory independent of its length): for each row, aid with its fix (if any), feed back
+/// in closed loop, emit the estimate with $\sigma = \sqrt{\mathrm{diag}\\,P^+}$, then
+/// propagate with its accelerometer sample. Approach 1 low-pass filters the samples and
+/// integrates them with the same mechanization; its σ are `None`. Approaches 2 and 3 run
+/// the error filter in the covariance form `params.covariance` (SPEC.md §6).
+#[derive(Debug, Clone)]
+pub struct Runner {
+    stage: Stage,
+    dt: f64,
+}
+
+/// The state of a [`Runner`]: one variant per approach and covariance form.
+#[derive(Debug, Clone)]
+enum Stage {
+    Filtered {
+        lowpass: LowPass<f64>,
+        ins: Ins1d<f64>,
+    },
+    Joseph(Box<Aided<Joseph>>),
+    Ud(Box<Aided<Ud>>),
+    SquareRoot(Box<Aided<SquareRoot>>),
+}
+
+/// An aided filter and its position fix.
+#[derive(Debug, Clone)]
+struct Aided<F: CovarianceForm> {
+    filter: AidedFilter<F>,
+    fix: LinearMeasurement<f64, 3, 1>,
+}
+
+impl<F: CovarianceForm> Aided<F> {
+    fn new(params: &DesignParams, compensation: Compensation, form: F) -> Result<Self, Error> {
+        Ok(Self {
+            filter: aided_filter_with(params, compensation, form)?,
+            fix: position_fix(params.sigma_p)?,
+        })
+    }
+
+    fn step(&mut self, r: &InputRow, dt: f64) -> Result<OutputRow, Error> {
         if let Some(z) = r.pos {
-            let expected = Vector1::new(filter.mechanization().nominal().p);
-            filter
-                .aid(&fix, &Vector1::new(z), &expected)
-                .map_err(|e| (k, e))?;
+            let expected = Vector1::new(self.filter.mechanization().nominal().p);
+            self.filter.aid(&self.fix, &Vector1::new(z), &expected)?;
         }
-        let nav = filter.solution();
-        let s = filter.std_devs();
-        out.push(OutputRow {
+        let nav = self.filter.solution();
+        let s = self.filter.std_devs();
+        let out = OutputRow {
             t: r.t,
             p: nav.p,
             v: nav.v,
             b: nav.b,
             sigma: Some([s[0], s[1], s[2]]),
-        });
-        filter.propagate(&r.accel, dt).map_err(|e| (k, e))?;
+        };
+        self.filter.propagate(&r.accel, dt)?;
+        Ok(out)
     }
-    Ok(())
+}
+
+impl Runner {
+    /// A runner of `approach` with `params` (validated).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for invalid parameters; any error building the filter.
+    pub fn new(params: &DesignParams, approach: Approach) -> Result<Self, Error> {
+        params.validate()?;
+        let compensation = match approach {
+            Approach::OpenLoop => Compensation::OpenLoop,
+            _ => Compensation::ClosedLoop,
+        };
+        let stage = match (approach, params.covariance) {
+            (Approach::FilteredInput, _) => Stage::Filtered {
+                lowpass: LowPass::butterworth(params.lowpass_hz, params.fs)?,
+                ins: Ins1d::new(params.p0, params.v0, 1.0)?,
+            },
+            (_, FormKind::Joseph) => {
+                Stage::Joseph(Box::new(Aided::new(params, compensation, Joseph)?))
+            }
+            (_, FormKind::Ud) => Stage::Ud(Box::new(Aided::new(params, compensation, Ud)?)),
+            (_, FormKind::SquareRoot) => {
+                Stage::SquareRoot(Box::new(Aided::new(params, compensation, SquareRoot)?))
+            }
+        };
+        Ok(Self {
+            stage,
+            dt: 1.0 / params.fs,
+        })
+    }
+
+    /// The estimate at row `r` (before its propagation), then the propagation over $1/F_s$.
+    ///
+    /// # Errors
+    /// The fix or the propagation refused ([`Error`]); the runner is then unchanged up to
+    /// what the row had already done (a fix accepted before a refused propagation stays).
+    pub fn step(&mut self, r: &InputRow) -> Result<OutputRow, Error> {
+        let dt = self.dt;
+        match &mut self.stage {
+            Stage::Filtered { lowpass, ins } => {
+                let nav = ins.nominal();
+                let out = OutputRow {
+                    t: r.t,
+                    p: nav.p,
+                    v: nav.v,
+                    b: nav.b,
+                    sigma: None,
+                };
+                ins.propagate(&lowpass.filter(r.accel), dt)?;
+                Ok(out)
+            }
+            Stage::Joseph(a) => a.step(r, dt),
+            Stage::Ud(a) => a.step(r, dt),
+            Stage::SquareRoot(a) => a.step(r, dt),
+        }
+    }
 }
 
 /// Root-mean-square errors of an output against the truth: $(p, v, b)$.

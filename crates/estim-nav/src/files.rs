@@ -245,6 +245,24 @@ impl<R: io::Read> io::Read for Counting<R> {
     }
 }
 
+/// The error of a CSV record that could not be read: an I/O error, or malformed CSV at its
+/// physical line.
+fn malformed(path: &Path, breaks: &std::cell::RefCell<LineBreaks>, e: csv::Error) -> FileError {
+    match e.kind() {
+        csv::ErrorKind::Io(_) => FileError::Io {
+            path: path.to_path_buf(),
+            source: io::Error::other(e.to_string()),
+        },
+        _ => FileError::Invalid {
+            path: path.to_path_buf(),
+            line: e
+                .position()
+                .map_or(1, |p| breaks.borrow_mut().line_at(p.byte())),
+            problem: Problem::Malformed(e.to_string()),
+        },
+    }
+}
+
 /// A recording read from a file: its rows and, for each, the physical line it was read
 /// from (what an editor shows), so that a problem found later — by the filter — is
 /// reported where it is in the file.
@@ -279,68 +297,146 @@ pub fn read_input(path: &Path, fs: f64) -> Result<Vec<InputRow>, FileError> {
     Ok(read_recording(path, fs)?.rows)
 }
 
-/// [`read_input`] with the physical line of every row ([`Recording`]). Lines are counted
-/// in the bytes themselves: `\n`, `\r\n` and a lone `\r` each end a line, a blank line
-/// counts, and a record with a quoted field spanning lines is at the line where it starts.
+/// [`read_input`] with the physical line of every row ([`Recording`]): an
+/// [`InputReader`] collected.
 ///
 /// # Errors
 /// As [`read_input`].
 pub fn read_recording(path: &Path, fs: f64) -> Result<Recording, FileError> {
-    let invalid = |line: u64, problem: Problem| FileError::Invalid {
-        path: path.to_path_buf(),
-        line,
-        problem,
-    };
-    let file = File::open(path).map_err(|source| FileError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let breaks = std::rc::Rc::new(std::cell::RefCell::new(LineBreaks::default()));
-    let counting = Counting {
-        inner: io::BufReader::new(file),
-        breaks: breaks.clone(),
-    };
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .from_reader(counting);
-    let line_of = |byte: u64| breaks.borrow_mut().line_at(byte);
-    let malformed = |e: csv::Error| match e.kind() {
-        csv::ErrorKind::Io(_) => FileError::Io {
-            path: path.to_path_buf(),
-            source: io::Error::other(e.to_string()),
-        },
-        _ => FileError::Invalid {
-            path: path.to_path_buf(),
-            line: e.position().map_or(1, |p| line_of(p.byte())),
-            problem: Problem::Malformed(e.to_string()),
-        },
-    };
-    let mut records = reader.records();
-    let header = match records.next() {
-        None => return Err(invalid(1, Problem::Empty)),
-        Some(r) => r.map_err(malformed)?,
-    };
-    let header_line = header.position().map_or(1, |p| line_of(p.byte()));
-    let column = |name: &'static str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| invalid(header_line, Problem::MissingColumn(name)))
-    };
-    let (ct, ca, cp) = (column("t")?, column("accel")?, column("pos")?);
-    let width = header.len();
-    let expected_dt = 1.0 / fs;
     let mut rows = Vec::new();
     let mut lines = Vec::new();
-    let mut previous: Option<f64> = None;
-    for record in records {
-        let record = record.map_err(malformed)?;
-        let line = record.position().map_or(0, |p| line_of(p.byte()));
-        if record.len() == 1 && record.get(0) == Some("") {
-            continue; // a blank line
+    for row in InputReader::open(path, fs)? {
+        let (line, row) = row?;
+        rows.push(row);
+        lines.push(line);
+    }
+    Ok(Recording { rows, lines })
+}
+
+/// A streaming reader of an input file (SPEC.md §5.7, §9): the header is read by
+/// [`open`](Self::open), then each row, checked, as the iterator's next item with its
+/// physical line — memory independent of the file's length. Lines are counted in the bytes
+/// themselves: `\n`, `\r\n` and a lone `\r` each end a line, a blank line counts, and a
+/// record with a quoted field spanning lines is at the line where it starts. Every row has
+/// exactly the header's number of fields. After the first error the iterator ends.
+pub struct InputReader {
+    path: PathBuf,
+    records: csv::StringRecordsIntoIter<Counting<io::BufReader<File>>>,
+    breaks: std::rc::Rc<std::cell::RefCell<LineBreaks>>,
+    columns: (usize, usize, usize),
+    width: usize,
+    header_line: u64,
+    expected_dt: f64,
+    previous: Option<f64>,
+    rows: u64,
+    done: bool,
+}
+
+impl std::fmt::Debug for InputReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("InputReader")
+            .field("path", &self.path)
+            .field("rows", &self.rows)
+            .finish_non_exhaustive()
+    }
+}
+
+impl InputReader {
+    /// Opens `path` and reads its header (the columns `t`, `accel`, `pos` in any order,
+    /// other columns ignored); rows are to be spaced by $1/F_s$ = `1/fs`.
+    ///
+    /// # Errors
+    /// [`FileError::Io`] if the file cannot be read; [`FileError::Invalid`] for an empty
+    /// file, a malformed header or a missing column.
+    pub fn open(path: &Path, fs: f64) -> Result<Self, FileError> {
+        let file = File::open(path).map_err(|source| FileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let breaks = std::rc::Rc::new(std::cell::RefCell::new(LineBreaks::default()));
+        let counting = Counting {
+            inner: io::BufReader::new(file),
+            breaks: breaks.clone(),
+        };
+        let mut records = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(counting)
+            .into_records();
+        let invalid = |line: u64, problem: Problem| FileError::Invalid {
+            path: path.to_path_buf(),
+            line,
+            problem,
+        };
+        let header = match records.next() {
+            None => return Err(invalid(1, Problem::Empty)),
+            Some(r) => r.map_err(|e| malformed(path, &breaks, e))?,
+        };
+        let header_line = header
+            .position()
+            .map_or(1, |p| breaks.borrow_mut().line_at(p.byte()));
+        let column = |name: &'static str| {
+            header
+                .iter()
+                .position(|h| h == name)
+                .ok_or_else(|| invalid(header_line, Problem::MissingColumn(name)))
+        };
+        let columns = (column("t")?, column("accel")?, column("pos")?);
+        Ok(Self {
+            path: path.to_path_buf(),
+            width: header.len(),
+            records,
+            breaks,
+            columns,
+            header_line,
+            expected_dt: 1.0 / fs,
+            previous: None,
+            rows: 0,
+            done: false,
+        })
+    }
+
+    fn invalid(&self, line: u64, problem: Problem) -> FileError {
+        FileError::Invalid {
+            path: self.path.clone(),
+            line,
+            problem,
         }
+    }
+
+    fn line_of(&self, byte: u64) -> u64 {
+        self.breaks.borrow_mut().line_at(byte)
+    }
+
+    fn malformed(&self, e: csv::Error) -> FileError {
+        malformed(&self.path, &self.breaks, e)
+    }
+
+    /// The next row and its line, or `None` at the end of the file (an error if the file
+    /// had no row at all).
+    fn next_row(&mut self) -> Option<Result<(u64, InputRow), FileError>> {
+        loop {
+            let record = match self.records.next() {
+                None if self.rows == 0 => {
+                    return Some(Err(self.invalid(self.header_line + 1, Problem::NoRows)));
+                }
+                None => return None,
+                Some(Err(e)) => return Some(Err(self.malformed(e))),
+                Some(Ok(r)) => r,
+            };
+            let line = record.position().map_or(0, |p| self.line_of(p.byte()));
+            if record.len() == 1 && record.get(0) == Some("") {
+                continue; // a blank line
+            }
+            return Some(self.row(&record, line).map(|row| (line, row)));
+        }
+    }
+
+    /// Checks and converts one record at `line`.
+    fn row(&mut self, record: &csv::StringRecord, line: u64) -> Result<InputRow, FileError> {
+        let invalid = |line: u64, problem: Problem| self.invalid(line, problem);
+        let width = self.width;
         if record.len() != width {
             let (expected, found) = (width, record.len());
             let problem = if found < width {
@@ -350,6 +446,9 @@ pub fn read_recording(path: &Path, fs: f64) -> Result<Recording, FileError> {
             };
             return Err(invalid(line, problem));
         }
+        let (ct, ca, cp) = self.columns;
+        let expected_dt = self.expected_dt;
+        let previous = self.previous;
         let field = |index: usize, name: &'static str| -> Result<Option<f64>, FileError> {
             let text = record.get(index).unwrap_or("");
             if text.is_empty() {
@@ -397,14 +496,25 @@ pub fn read_recording(path: &Path, fs: f64) -> Result<Recording, FileError> {
                 ));
             }
         }
-        previous = Some(t);
-        rows.push(InputRow { t, accel, pos });
-        lines.push(line);
+        self.previous = Some(t);
+        self.rows += 1;
+        Ok(InputRow { t, accel, pos })
     }
-    if rows.is_empty() {
-        return Err(invalid(header_line + 1, Problem::NoRows));
+}
+
+impl Iterator for InputReader {
+    type Item = Result<(u64, InputRow), FileError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let item = self.next_row();
+        if !matches!(item, Some(Ok(_))) {
+            self.done = true;
+        }
+        item
     }
-    Ok(Recording { rows, lines })
 }
 
 /// Writes `path` atomically: `write` fills a temporary file in the same directory, which
@@ -483,21 +593,34 @@ pub fn write_truth(path: &Path, rows: &[TruthRow]) -> Result<(), FileError> {
 /// [`FileError::Io`].
 pub fn write_output(path: &Path, rows: &[OutputRow]) -> Result<(), FileError> {
     write_atomic(path, |w| {
-        writeln!(w, "t,p,v,b,sigma_p,sigma_v,sigma_b")?;
+        writeln!(w, "{OUTPUT_HEADER}")?;
         for r in rows {
-            let [sp, sv, sb] = r.sigma.map_or([None; 3], |s| s.map(Some));
-            writeln!(
-                w,
-                "{},{},{},{},{},{},{}",
-                r.t,
-                r.p,
-                r.v,
-                r.b,
-                opt(sp),
-                opt(sv),
-                opt(sb)
-            )?;
+            write_output_row(w, r)?;
         }
         Ok(())
     })
+}
+
+/// The header line of an output file (SPEC.md §5.7).
+pub const OUTPUT_HEADER: &str = "t,p,v,b,sigma_p,sigma_v,sigma_b";
+
+/// Writes one output row (after [`OUTPUT_HEADER`]), numbers in the shortest form that reads
+/// back to the same `f64`, empty σ where there is no filter: what [`write_output`] writes
+/// per row, for writers that stream.
+///
+/// # Errors
+/// Any error of `w`.
+pub fn write_output_row(w: &mut dyn Write, r: &OutputRow) -> io::Result<()> {
+    let [sp, sv, sb] = r.sigma.map_or([None; 3], |s| s.map(Some));
+    writeln!(
+        w,
+        "{},{},{},{},{},{},{}",
+        r.t,
+        r.p,
+        r.v,
+        r.b,
+        opt(sp),
+        opt(sv),
+        opt(sb)
+    )
 }
