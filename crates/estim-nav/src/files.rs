@@ -185,6 +185,11 @@ impl LineBreaks {
             self.bom = true;
         }
         for (i, &c) in bytes.iter().enumerate() {
+            if c > b'\r' {
+                // Neither `\n` nor `\r`: the common case, one comparison.
+                self.after_cr = false;
+                continue;
+            }
             let at = self.seen + i as u64;
             match c {
                 // `\r\n`: one break, counted at the `\r` (the CSV reader may place the next
@@ -243,6 +248,13 @@ impl<R: io::Read> io::Read for Counting<R> {
         self.breaks.borrow_mut().scan(&buf[..n]);
         Ok(n)
     }
+}
+
+/// A field without the spaces and tabs around it (ASCII whitespace; a zero-width or
+/// full-width space is content, and refused as a number). Trimmed here rather than by the
+/// CSV reader, whose trimming copies every record.
+fn trimmed(field: &str) -> &str {
+    field.trim_matches(|c: char| c.is_ascii_whitespace())
 }
 
 /// The error of a CSV record that could not be read: an I/O error, or malformed CSV at its
@@ -321,7 +333,9 @@ pub fn read_recording(path: &Path, fs: f64) -> Result<Recording, FileError> {
 /// exactly the header's number of fields. After the first error the iterator ends.
 pub struct InputReader {
     path: PathBuf,
-    records: csv::StringRecordsIntoIter<Counting<io::BufReader<File>>>,
+    records: csv::Reader<Counting<io::BufReader<File>>>,
+    /// The record buffer, reused row after row (no allocation per row).
+    record: csv::StringRecord,
     breaks: std::rc::Rc<std::cell::RefCell<LineBreaks>>,
     columns: (usize, usize, usize),
     width: usize,
@@ -361,25 +375,26 @@ impl InputReader {
         let mut records = csv::ReaderBuilder::new()
             .has_headers(false)
             .flexible(true)
-            .trim(csv::Trim::All)
-            .from_reader(counting)
-            .into_records();
+            .from_reader(counting);
         let invalid = |line: u64, problem: Problem| FileError::Invalid {
             path: path.to_path_buf(),
             line,
             problem,
         };
-        let header = match records.next() {
-            None => return Err(invalid(1, Problem::Empty)),
-            Some(r) => r.map_err(|e| malformed(path, &breaks, e))?,
-        };
+        let mut header = csv::StringRecord::new();
+        if !records
+            .read_record(&mut header)
+            .map_err(|e| malformed(path, &breaks, e))?
+        {
+            return Err(invalid(1, Problem::Empty));
+        }
         let header_line = header
             .position()
             .map_or(1, |p| breaks.borrow_mut().line_at(p.byte()));
         let column = |name: &'static str| {
             header
                 .iter()
-                .position(|h| h == name)
+                .position(|h| trimmed(h) == name)
                 .ok_or_else(|| invalid(header_line, Problem::MissingColumn(name)))
         };
         let columns = (column("t")?, column("accel")?, column("pos")?);
@@ -387,6 +402,7 @@ impl InputReader {
             path: path.to_path_buf(),
             width: header.len(),
             records,
+            record: csv::StringRecord::new(),
             breaks,
             columns,
             header_line,
@@ -405,10 +421,6 @@ impl InputReader {
         }
     }
 
-    fn line_of(&self, byte: u64) -> u64 {
-        self.breaks.borrow_mut().line_at(byte)
-    }
-
     fn malformed(&self, e: csv::Error) -> FileError {
         malformed(&self.path, &self.breaks, e)
     }
@@ -417,25 +429,59 @@ impl InputReader {
     /// had no row at all).
     fn next_row(&mut self) -> Option<Result<(u64, InputRow), FileError>> {
         loop {
-            let record = match self.records.next() {
-                None if self.rows == 0 => {
+            match self.records.read_record(&mut self.record) {
+                Ok(false) if self.rows == 0 => {
                     return Some(Err(self.invalid(self.header_line + 1, Problem::NoRows)));
                 }
-                None => return None,
-                Some(Err(e)) => return Some(Err(self.malformed(e))),
-                Some(Ok(r)) => r,
-            };
-            let line = record.position().map_or(0, |p| self.line_of(p.byte()));
-            if record.len() == 1 && record.get(0) == Some("") {
+                Ok(false) => return None,
+                Err(e) => return Some(Err(self.malformed(e))),
+                Ok(true) => {}
+            }
+            let record = &self.record;
+            let line = record
+                .position()
+                .map_or(0, |p| self.breaks.borrow_mut().line_at(p.byte()));
+            if record.len() == 1 && record.get(0).map(trimmed) == Some("") {
                 continue; // a blank line
             }
-            return Some(self.row(&record, line).map(|row| (line, row)));
+            let check = RowCheck {
+                path: &self.path,
+                columns: self.columns,
+                width: self.width,
+                expected_dt: self.expected_dt,
+            };
+            let row = match check.row(record, line, self.previous) {
+                Ok(row) => row,
+                Err(e) => return Some(Err(e)),
+            };
+            self.previous = Some(row.t);
+            self.rows += 1;
+            return Some(Ok((line, row)));
         }
     }
+}
 
-    /// Checks and converts one record at `line`.
-    fn row(&mut self, record: &csv::StringRecord, line: u64) -> Result<InputRow, FileError> {
-        let invalid = |line: u64, problem: Problem| self.invalid(line, problem);
+/// What a row is checked against: the header's columns and width and the time grid.
+struct RowCheck<'a> {
+    path: &'a Path,
+    columns: (usize, usize, usize),
+    width: usize,
+    expected_dt: f64,
+}
+
+impl RowCheck<'_> {
+    /// Checks and converts one record at `line`, the row before it at time `previous`.
+    fn row(
+        &self,
+        record: &csv::StringRecord,
+        line: u64,
+        previous: Option<f64>,
+    ) -> Result<InputRow, FileError> {
+        let invalid = |line: u64, problem: Problem| FileError::Invalid {
+            path: self.path.to_path_buf(),
+            line,
+            problem,
+        };
         let width = self.width;
         if record.len() != width {
             let (expected, found) = (width, record.len());
@@ -448,9 +494,8 @@ impl InputReader {
         }
         let (ct, ca, cp) = self.columns;
         let expected_dt = self.expected_dt;
-        let previous = self.previous;
         let field = |index: usize, name: &'static str| -> Result<Option<f64>, FileError> {
-            let text = record.get(index).unwrap_or("");
+            let text = trimmed(record.get(index).unwrap_or(""));
             if text.is_empty() {
                 return Ok(None);
             }
@@ -496,8 +541,6 @@ impl InputReader {
                 ));
             }
         }
-        self.previous = Some(t);
-        self.rows += 1;
         Ok(InputRow { t, accel, pos })
     }
 }
@@ -553,12 +596,8 @@ pub fn write_atomic(
     Ok(())
 }
 
-fn opt(v: Option<f64>) -> String {
-    v.map_or_else(String::new, |x| x.to_string())
-}
-
-/// Writes an input file (`t,accel,pos`), atomically. Numbers are written in Rust's
-/// shortest round-trip form, so reading them back gives the same `f64` bits.
+/// Writes an input file (`t,accel,pos`), atomically. Numbers are written in the shortest
+/// round-trip form (ryu), so reading them back gives the same `f64` bits.
 ///
 /// # Errors
 /// [`FileError::Io`].
@@ -566,7 +605,7 @@ pub fn write_input(path: &Path, rows: &[InputRow]) -> Result<(), FileError> {
     write_atomic(path, |w| {
         writeln!(w, "t,accel,pos")?;
         for r in rows {
-            writeln!(w, "{},{},{}", r.t, r.accel, opt(r.pos))?;
+            write_fields(w, &[Some(r.t), Some(r.accel), r.pos])?;
         }
         Ok(())
     })
@@ -580,7 +619,7 @@ pub fn write_truth(path: &Path, rows: &[TruthRow]) -> Result<(), FileError> {
     write_atomic(path, |w| {
         writeln!(w, "t,p,v,a,b")?;
         for r in rows {
-            writeln!(w, "{},{},{},{},{}", r.t, r.p, r.v, r.a, r.b)?;
+            write_fields(w, &[Some(r.t), Some(r.p), Some(r.v), Some(r.a), Some(r.b)])?;
         }
         Ok(())
     })
@@ -605,22 +644,27 @@ pub fn write_output(path: &Path, rows: &[OutputRow]) -> Result<(), FileError> {
 pub const OUTPUT_HEADER: &str = "t,p,v,b,sigma_p,sigma_v,sigma_b";
 
 /// Writes one output row (after [`OUTPUT_HEADER`]), numbers in the shortest form that reads
-/// back to the same `f64`, empty σ where there is no filter: what [`write_output`] writes
-/// per row, for writers that stream.
+/// back to the same `f64` (ryu: `0.01`, `1.0`, `1e-7`), empty σ where there is no filter:
+/// what [`write_output`] writes per row, for writers that stream.
 ///
 /// # Errors
 /// Any error of `w`.
 pub fn write_output_row(w: &mut dyn Write, r: &OutputRow) -> io::Result<()> {
     let [sp, sv, sb] = r.sigma.map_or([None; 3], |s| s.map(Some));
-    writeln!(
-        w,
-        "{},{},{},{},{},{},{}",
-        r.t,
-        r.p,
-        r.v,
-        r.b,
-        opt(sp),
-        opt(sv),
-        opt(sb)
-    )
+    write_fields(w, &[Some(r.t), Some(r.p), Some(r.v), Some(r.b), sp, sv, sb])
+}
+
+/// One CSV row of numbers, each in the shortest form that reads back to the same `f64`
+/// (ryu), `None` as an empty field: the one number writer of every file here.
+fn write_fields(w: &mut dyn Write, fields: &[Option<f64>]) -> io::Result<()> {
+    let mut numbers = ryu::Buffer::new();
+    for (i, x) in fields.iter().enumerate() {
+        if i > 0 {
+            w.write_all(b",")?;
+        }
+        if let Some(x) = x {
+            w.write_all(numbers.format(*x).as_bytes())?;
+        }
+    }
+    w.write_all(b"\n")
 }
