@@ -1027,3 +1027,209 @@ fn a_propagation_that_overflows_leaves_the_aiding_loop_unchanged() {
     assert_eq!(filter.mechanization().nominal(), nominal);
     assert_eq!(filter.filter().time(), time);
 }
+
+/// The plain reading of a file without quotes, written independently of the library for
+/// the fuzz test below: physical lines split at `\r\n`, `\r` or `\n`; the first line that is
+/// not blank is the header; each later non-blank line must be valid UTF-8, have the
+/// header's number of comma-separated fields and hold finite numbers (`t` and `accel`
+/// required) on the 1/100 s grid. The line of the first problem, or the number of rows.
+fn plain_reading(bytes: &[u8]) -> Result<usize, u64> {
+    let mut lines: Vec<&[u8]> = Vec::new();
+    let mut start = 0;
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'\n' => {
+                lines.push(&bytes[start..i]);
+                start = i + 1;
+            }
+            b'\r' => {
+                lines.push(&bytes[start..i]);
+                if bytes.get(i + 1) == Some(&b'\n') {
+                    i += 1;
+                }
+                start = i + 1;
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    if start < bytes.len() {
+        lines.push(&bytes[start..]);
+    }
+    let blank = |l: &[u8]| l.iter().all(|b| b.is_ascii_whitespace());
+    let Some(h) = lines.iter().position(|l| !blank(l)) else {
+        return Err(1);
+    };
+    let header_line = h as u64 + 1;
+    let header: Vec<&str> = std::str::from_utf8(lines[h])
+        .map_err(|_| header_line)?
+        .split(',')
+        .map(|f| f.trim_matches(|c: char| c.is_ascii_whitespace()))
+        .collect();
+    let col = |name| header.iter().position(|f| *f == name).ok_or(header_line);
+    let (ct, ca, cp) = (col("t")?, col("accel")?, col("pos")?);
+    let mut previous: Option<f64> = None;
+    let mut rows = 0;
+    for (k, l) in lines.iter().enumerate().skip(h + 1) {
+        let line = k as u64 + 1;
+        let text = std::str::from_utf8(l).map_err(|_| line)?;
+        if blank(l) {
+            continue;
+        }
+        let fields: Vec<&str> = text
+            .split(',')
+            .map(|f| f.trim_matches(|c: char| c.is_ascii_whitespace()))
+            .collect();
+        if fields.len() != header.len() {
+            return Err(line);
+        }
+        let number = |f: &str| -> Result<Option<f64>, u64> {
+            if f.is_empty() {
+                return Ok(None);
+            }
+            match f.parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(Some(v)),
+                _ => Err(line),
+            }
+        };
+        let t = number(fields[ct])?.ok_or(line)?;
+        number(fields[ca])?.ok_or(line)?;
+        number(fields[cp])?;
+        if let Some(p) = previous
+            && (t <= p || ((t - p) - 0.01).abs() > files::TIME_STEP_TOLERANCE)
+        {
+            return Err(line);
+        }
+        previous = Some(t);
+        rows += 1;
+    }
+    if rows == 0 {
+        return Err(header_line + 1);
+    }
+    Ok(rows)
+}
+
+/// A seeded fuzz test of the reader: 12 000 mutations of a valid recording (byte flips to
+/// digits, separators, signs, exponents, spaces, line endings and invalid UTF-8;
+/// truncations; huge, tiny and infinite numbers; extra and missing fields; CRLF and CR
+/// line endings on some lines). No panic; every refusal names the line the plain reading
+/// above gives, and every accepted file gives the plain reading's number of rows, all
+/// finite. (No quotes are generated, so the plain reading needs no CSV quoting rules.)
+#[test]
+fn reader_fuzz_refusals_name_the_plain_line() {
+    use rand::{RngExt, SeedableRng};
+    let mut base = String::from("t,accel,pos\n");
+    for k in 0..40 {
+        let pos = if k % 10 == 0 {
+            format!("{}", k as f64 * 0.5)
+        } else {
+            String::new()
+        };
+        base.push_str(&format!(
+            "{:.2},{},{}\n",
+            k as f64 * 0.01,
+            (k as f64 * 0.3).sin(),
+            pos
+        ));
+    }
+    let base = base.into_bytes();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fuzz.csv");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x15_0015);
+    let alphabet: &[u8] = b"0123456789.,eE+- \t\n\rx\xff";
+    let (mut accepted, mut refused) = (0, 0);
+    for case in 0..12_000 {
+        let mut bytes = base.clone();
+        for _ in 0..rng.random_range(1..4) {
+            match rng.random_range(0..6) {
+                0 => {
+                    let i = rng.random_range(0..bytes.len());
+                    bytes[i] = alphabet[rng.random_range(0..alphabet.len())];
+                }
+                1 => {
+                    let n = rng.random_range(0..bytes.len());
+                    bytes.truncate(n);
+                }
+                2 => {
+                    // A number replaced by an extreme one.
+                    let extreme = [
+                        "1e308",
+                        "1.7976931348623157e308",
+                        "1e400",
+                        "1e-400",
+                        "-0",
+                        "inf",
+                    ];
+                    if let Some(i) = bytes.iter().rposition(|&b| b == b',') {
+                        let x = extreme[rng.random_range(0..extreme.len())].as_bytes();
+                        bytes.splice(i + 1..i + 1, x.iter().copied());
+                    }
+                }
+                3 => {
+                    // An extra or a missing field on some line.
+                    let ends: Vec<usize> = bytes
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, b)| **b == b'\n')
+                        .map(|(i, _)| i)
+                        .collect();
+                    if !ends.is_empty() {
+                        let i = ends[rng.random_range(0..ends.len())];
+                        if rng.random_range(0..2) == 0 {
+                            bytes.splice(i..i, b",1".iter().copied());
+                        } else if let Some(c) = bytes[..i].iter().rposition(|&b| b == b',') {
+                            bytes.remove(c);
+                        }
+                    }
+                }
+                4 => {
+                    // Some line ending made CRLF or CR.
+                    let ends: Vec<usize> = bytes
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, b)| **b == b'\n')
+                        .map(|(i, _)| i)
+                        .collect();
+                    if !ends.is_empty() {
+                        let i = ends[rng.random_range(0..ends.len())];
+                        if rng.random_range(0..2) == 0 {
+                            bytes.insert(i, b'\r');
+                        } else {
+                            bytes[i] = b'\r';
+                        }
+                    }
+                }
+                _ => {
+                    let i = rng.random_range(0..=bytes.len());
+                    bytes.insert(i, b'\n');
+                }
+            }
+        }
+        std::fs::write(&path, &bytes).unwrap();
+        let got = files::read_recording(&path, 100.0);
+        let expected = plain_reading(&bytes);
+        let shown = String::from_utf8_lossy(&bytes);
+        match (&got, expected) {
+            (Ok(rec), Ok(rows)) => {
+                accepted += 1;
+                assert_eq!(rec.rows.len(), rows, "case {case}: {shown:?}");
+                assert!(
+                    rec.rows
+                        .iter()
+                        .all(|r| r.t.is_finite() && r.accel.is_finite())
+                );
+            }
+            (Err(FileError::Invalid { line, .. }), Err(plain)) => {
+                refused += 1;
+                assert_eq!(*line, plain, "case {case}: {got:?} for {shown:?}");
+            }
+            _ => panic!("case {case}: library {got:?}, plain reading {expected:?}, file {shown:?}"),
+        }
+    }
+    println!("reader fuzz: {accepted} accepted, {refused} refused, all as the plain reading");
+    assert!(
+        accepted > 500 && refused > 5_000,
+        "{accepted} accepted, {refused} refused"
+    );
+}
