@@ -1137,6 +1137,14 @@ fn reader_fuzz_refusals_name_the_plain_line() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("fuzz.csv");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x15_0015);
+    let line_ends = |bytes: &[u8]| -> Vec<usize> {
+        bytes
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b == b'\n')
+            .map(|(i, _)| i)
+            .collect()
+    };
     let alphabet: &[u8] = b"0123456789.,eE+- \t\n\rx\xff";
     let (mut accepted, mut refused) = (0, 0);
     for case in 0..12_000 {
@@ -1168,12 +1176,7 @@ fn reader_fuzz_refusals_name_the_plain_line() {
                 }
                 3 => {
                     // An extra or a missing field on some line.
-                    let ends: Vec<usize> = bytes
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, b)| **b == b'\n')
-                        .map(|(i, _)| i)
-                        .collect();
+                    let ends = line_ends(&bytes);
                     if !ends.is_empty() {
                         let i = ends[rng.random_range(0..ends.len())];
                         if rng.random_range(0..2) == 0 {
@@ -1185,12 +1188,7 @@ fn reader_fuzz_refusals_name_the_plain_line() {
                 }
                 4 => {
                     // Some line ending made CRLF or CR.
-                    let ends: Vec<usize> = bytes
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, b)| **b == b'\n')
-                        .map(|(i, _)| i)
-                        .collect();
+                    let ends = line_ends(&bytes);
                     if !ends.is_empty() {
                         let i = ends[rng.random_range(0..ends.len())];
                         if rng.random_range(0..2) == 0 {

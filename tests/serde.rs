@@ -4,7 +4,7 @@
 //! validated as the constructors validate it.
 
 use estim::augment::ShapingSystem;
-use estim::nalgebra::{Matrix2, Matrix3, RowVector2, SMatrix, Vector2};
+use estim::nalgebra::{Matrix2, RowVector2, SMatrix, Vector2};
 use estim::prelude::*;
 use serde::{Serialize, de::DeserializeOwned};
 
@@ -63,7 +63,6 @@ fn models_and_estimates_round_trip_exactly() {
     .unwrap();
     let back: ShapingSystem<f64, 3, 3, 3> = round_trip(&vector);
     assert_eq!(back, vector);
-    let _: &Matrix3<f64> = back.system().system_matrix();
 }
 
 /// Log a filter's estimate and time, restore a new filter from the log: the two continue

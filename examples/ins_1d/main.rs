@@ -334,6 +334,7 @@ fn design_example(cli: &Cli, p: &DesignParams) -> Result<(), BoxError> {
     let mut results: Vec<(Approach, Vec<OutputRow>, f64)> = Vec::new();
     for approach in Approach::ALL {
         let start = Instant::now();
+        // The file was written just above, one row per line after the header: row + 2.
         let out = design::run(&inputs, p, approach).map_err(|e| {
             format!(
                 "{}: {}: line {}: {e}",

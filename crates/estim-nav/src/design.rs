@@ -125,7 +125,9 @@ impl DesignParams {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error("row {row} (t = {t} s): {error}")]
 pub struct RunError {
-    /// Index of the input row (0-based; the file line is `row + 2`).
+    /// Index of the input row (0-based; its physical line in the file is
+    /// [`Recording::lines`](crate::files::Recording::lines)`[row]`, or the `line` an
+    /// [`InputReader`](crate::files::InputReader) yields with it).
     pub row: usize,
     /// Its time.
     pub t: f64,
