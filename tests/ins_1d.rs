@@ -408,7 +408,29 @@ fn command_line_simulates_and_runs() {
     ]);
     assert!(ok, "{stderr}");
     let truth = dir.path().join("rec_truth.csv");
-    assert!(truth.exists());
+    // The command streams the simulation; the files are those of the library's in-memory
+    // simulator and writers, byte for byte.
+    let scenario = Scenario {
+        seed: 5,
+        fix_every: 100,
+        profile: Profile::Oscillate {
+            amplitude: 1.0,
+            frequency: 0.05,
+        },
+        ..Scenario::design_example(3.0, 5)
+    };
+    let (inputs, truths) = sim::simulate(&scenario).unwrap();
+    let (lib_rec, lib_truth) = (dir.path().join("lib.csv"), dir.path().join("lib_truth.csv"));
+    files::write_input(&lib_rec, &inputs).unwrap();
+    files::write_truth(&lib_truth, &truths).unwrap();
+    assert_eq!(
+        std::fs::read(&rec).unwrap(),
+        std::fs::read(&lib_rec).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(&truth).unwrap(),
+        std::fs::read(&lib_truth).unwrap()
+    );
     let rows = files::read_input(&rec, 100.0).unwrap();
     assert_eq!(rows.len(), 300);
     assert_eq!(rows.iter().filter(|r| r.pos.is_some()).count(), 3);

@@ -15,4 +15,5 @@ mod discretize;
 mod ekf_rts;
 mod ins_1d;
 mod kalman;
+mod recorded_data;
 mod serde;

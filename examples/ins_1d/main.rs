@@ -243,60 +243,75 @@ fn run(cli: &Cli) -> Result<(), BoxError> {
             .output
             .as_deref()
             .ok_or("--simulate needs --output FILE")?;
-        let (inputs, truth) = sim::simulate(&scenario(cli, &p)?)?;
+        // Streaming: each sample is written as it is drawn (memory independent of the
+        // duration), each file atomically: complete or not there.
+        let simulation = sim::Simulation::new(&scenario(cli, &p)?)?;
+        let samples = simulation.samples();
         let truth_file = truth_path(output);
-        files::write_input(output, &inputs)?;
-        files::write_truth(&truth_file, &truth)?;
+        files::write_rows_atomic(
+            output,
+            files::INPUT_HEADER,
+            files::write_input_row,
+            |inputs| {
+                files::write_rows_atomic(
+                    &truth_file,
+                    files::TRUTH_HEADER,
+                    files::write_truth_row,
+                    |truths| {
+                        for (input, truth) in simulation {
+                            inputs.push(input)?;
+                            truths.push(truth)?;
+                        }
+                        Ok::<(), BoxError>(())
+                    },
+                )
+            },
+        )?;
         println!(
-            "wrote {} ({} samples) and {}",
+            "wrote {} ({samples} samples) and {}",
             output.display(),
-            inputs.len(),
             truth_file.display()
         );
         return Ok(());
     }
     if let Some(input) = &cli.input {
         let output = cli.output.as_deref().ok_or("--input needs --output FILE")?;
-        // Streaming: each row is read, filtered and written before the next is read, so
-        // memory does not grow with the recording (the plot, if asked for, keeps the
-        // estimates). The output is written atomically: nothing is left on a refusal.
+        // Streaming: rows are read and filtered here and written by a thread of their own
+        // (SPEC.md §9), so memory does not grow with the recording (the plot, if asked for,
+        // keeps the estimates). The output is written atomically: nothing is left on a
+        // refusal.
         let reader = files::InputReader::open(input, p.fs)?;
         let approach = Approach::from(cli.mode);
         let mut runner = design::Runner::new(&p, approach)?;
         let keep = cli.plot.is_some();
         let mut estimates = Vec::new();
-        let mut refusal: Option<BoxError> = None;
         let mut rows = 0usize;
         let start = Instant::now();
-        let written = files::write_atomic(output, |w| {
-            writeln!(w, "{}", files::OUTPUT_HEADER)?;
-            for item in reader {
-                let (line, row) = item.map_err(|e| {
-                    refusal = Some(e.into());
-                    std::io::Error::other("refused")
-                })?;
-                // A filter-stage refusal is reported at the physical line of its row.
-                let estimate = runner.step(&row).map_err(|error| {
-                    let at = design::RunError {
-                        row: rows,
-                        t: row.t,
-                        error,
-                    };
-                    refusal = Some(format!("{}: line {line}: {at}", input.display()).into());
-                    std::io::Error::other("refused")
-                })?;
-                files::write_output_row(w, &estimate)?;
-                if keep {
-                    estimates.push(estimate);
+        files::write_rows_atomic(
+            output,
+            files::OUTPUT_HEADER,
+            files::write_output_row,
+            |sink| {
+                for item in reader {
+                    let (line, row) = item?;
+                    // A filter-stage refusal is reported at the physical line of its row.
+                    let estimate = runner.step(&row).map_err(|error| {
+                        let at = design::RunError {
+                            row: rows,
+                            t: row.t,
+                            error,
+                        };
+                        format!("{}: line {line}: {at}", input.display())
+                    })?;
+                    sink.push(estimate)?;
+                    if keep {
+                        estimates.push(estimate);
+                    }
+                    rows += 1;
                 }
-                rows += 1;
-            }
-            Ok(())
-        });
-        if let Some(e) = refusal {
-            return Err(e);
-        }
-        written?;
+                Ok::<(), BoxError>(())
+            },
+        )?;
         let elapsed = start.elapsed();
         println!(
             "{} ({} covariance): {} rows in {:.3} ms ({:.2e} samples/s, reading and writing \

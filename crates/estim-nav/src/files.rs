@@ -58,8 +58,13 @@ pub enum Problem {
     #[error("the file has a header but no data rows")]
     NoRows,
     /// A required column is not in the header.
-    #[error("missing column {0:?} (the header must name t, accel and pos)")]
-    MissingColumn(&'static str),
+    #[error("missing column {column:?} (the header must name {required})")]
+    MissingColumn {
+        /// The column not found.
+        column: &'static str,
+        /// Every column the reader needs, comma-separated.
+        required: String,
+    },
     /// A row has fewer fields than the header.
     #[error("short row: {found} fields where the header has {expected}")]
     ShortRow {
@@ -325,51 +330,127 @@ pub fn read_recording(path: &Path, fs: f64) -> Result<Recording, FileError> {
     Ok(Recording { rows, lines })
 }
 
-/// A streaming reader of an input file (SPEC.md §5.7, §9): the header is read by
-/// [`open`](Self::open), then each row, checked, as the iterator's next item with its
-/// physical line — memory independent of the file's length. Lines are counted in the bytes
-/// themselves: `\n`, `\r\n` and a lone `\r` each end a line, a blank line counts, and a
-/// record with a quoted field spanning lines is at the line where it starts. Every row has
-/// exactly the header's number of fields. After the first error the iterator ends.
-pub struct InputReader {
+/// Whether a column of a [`Layout`] must have a value in every row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Need {
+    /// An empty field is refused ([`Problem::EmptyField`]).
+    Required,
+    /// An empty field is `None` (a row without a fix, say).
+    Optional,
+}
+
+/// How the time column of a [`Layout`] advances from row to row (SPEC.md §9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeRule {
+    /// Strictly increasing (an IMU or GNSS file of SPEC.md §8.1: any rate).
+    Increasing,
+    /// Strictly increasing and spaced by `step` within [`TIME_STEP_TOLERANCE`] (an input file
+    /// of SPEC.md §5.7: `step` = $1/F_s$).
+    Grid {
+        /// The expected step, s.
+        step: f64,
+    },
+}
+
+/// The shape of a recorded-data file (SPEC.md §9): the named columns a reader takes, in the
+/// order it yields them, and how time advances. The first column is the time; the header
+/// may name them in any order, among other columns, which are ignored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout<const C: usize> {
+    /// Each column's header name and whether it needs a value; `columns[0]` is the time.
+    pub columns: [(&'static str, Need); C],
+    /// How the time column advances.
+    pub time: TimeRule,
+}
+
+impl Layout<3> {
+    /// The layout of an input file of the 1-D INS (SPEC.md §5.7), `t,accel,pos` on the grid
+    /// $1/F_s$, `pos` optional.
+    pub fn input(fs: f64) -> Layout<3> {
+        Layout {
+            columns: [
+                ("t", Need::Required),
+                ("accel", Need::Required),
+                ("pos", Need::Optional),
+            ],
+            time: TimeRule::Grid { step: 1.0 / fs },
+        }
+    }
+}
+
+/// One row of [`Records`]: its physical line and the layout's columns, `None` for an empty
+/// optional field.
+pub type Row<const C: usize> = (u64, [Option<f64>; C]);
+
+/// The streaming reader of recorded data (SPEC.md §9), for any [`Layout`] of `C` columns:
+/// [`open`](Self::open) reads the header, then each row, checked, is the iterator's next
+/// item with its physical line, as `[Option<f64>; C]` in the layout's order (`None` only for
+/// an empty optional field). Memory does not depend on the file's length. Lines are counted
+/// in the bytes themselves: `\n`, `\r\n` and a lone `\r` each end a line, a blank line
+/// counts, and a record with a quoted field spanning lines is at the line where it starts.
+/// Every row has exactly the header's number of fields. After the first error the iterator
+/// ends.
+///
+/// ```no_run
+/// use estim_nav::files::{Layout, Need, Records, TimeRule};
+/// # fn main() -> Result<(), estim_nav::files::FileError> {
+/// // An IMU file of SPEC.md §8.1 (any rate), its first four columns.
+/// let layout = Layout {
+///     columns: [
+///         ("t", Need::Required),
+///         ("dtheta_x", Need::Required),
+///         ("dtheta_y", Need::Required),
+///         ("dtheta_z", Need::Required),
+///     ],
+///     time: TimeRule::Increasing,
+/// };
+/// for row in Records::open("imu.csv".as_ref(), layout)? {
+///     let (line, [t, x, y, z]) = row?;
+///     println!("line {line}: t = {t:?}, dθ = ({x:?}, {y:?}, {z:?})");
+/// }
+/// # Ok(())
+/// # }
+/// ```
+pub struct Records<const C: usize> {
     path: PathBuf,
     records: csv::Reader<Counting<io::BufReader<File>>>,
     /// The record buffer, reused row after row (no allocation per row).
     record: csv::StringRecord,
     breaks: std::rc::Rc<std::cell::RefCell<LineBreaks>>,
-    columns: (usize, usize, usize),
+    layout: Layout<C>,
+    /// Where each of the layout's columns is in the file.
+    positions: [usize; C],
     width: usize,
     header_line: u64,
-    expected_dt: f64,
     previous: Option<f64>,
     rows: u64,
     done: bool,
 }
 
-impl std::fmt::Debug for InputReader {
+impl<const C: usize> std::fmt::Debug for Records<C> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("InputReader")
+        f.debug_struct("Records")
             .field("path", &self.path)
+            .field("layout", &self.layout)
             .field("rows", &self.rows)
             .finish_non_exhaustive()
     }
 }
 
-impl InputReader {
-    /// Opens `path` and reads its header (the columns `t`, `accel`, `pos` in any order,
-    /// other columns ignored); rows are to be spaced by $1/F_s$ = `1/fs`.
+impl<const C: usize> Records<C> {
+    /// Opens `path` and reads its header, which must name every column of `layout`.
     ///
     /// # Errors
     /// [`FileError::Io`] if the file cannot be read; [`FileError::Invalid`] for an empty
     /// file, a malformed header or a missing column.
-    pub fn open(path: &Path, fs: f64) -> Result<Self, FileError> {
+    pub fn open(path: &Path, layout: Layout<C>) -> Result<Self, FileError> {
         let file = File::open(path).map_err(|source| FileError::Io {
             path: path.to_path_buf(),
             source,
         })?;
         let breaks = std::rc::Rc::new(std::cell::RefCell::new(LineBreaks::default()));
         let counting = Counting {
-            inner: io::BufReader::new(file),
+            inner: io::BufReader::with_capacity(1 << 16, file),
             breaks: breaks.clone(),
         };
         let mut records = csv::ReaderBuilder::new()
@@ -391,26 +472,39 @@ impl InputReader {
         let header_line = header
             .position()
             .map_or(1, |p| breaks.borrow_mut().line_at(p.byte()));
-        let column = |name: &'static str| {
-            header
+        let mut positions = [0; C];
+        for (position, &(name, _)) in positions.iter_mut().zip(&layout.columns) {
+            *position = header
                 .iter()
                 .position(|h| trimmed(h) == name)
-                .ok_or_else(|| invalid(header_line, Problem::MissingColumn(name)))
-        };
-        let columns = (column("t")?, column("accel")?, column("pos")?);
+                .ok_or_else(|| {
+                    invalid(
+                        header_line,
+                        Problem::MissingColumn {
+                            column: name,
+                            required: layout.columns.map(|(n, _)| n).join(", "),
+                        },
+                    )
+                })?;
+        }
         Ok(Self {
             path: path.to_path_buf(),
             width: header.len(),
             records,
             record: csv::StringRecord::new(),
             breaks,
-            columns,
+            layout,
+            positions,
             header_line,
-            expected_dt: 1.0 / fs,
             previous: None,
             rows: 0,
             done: false,
         })
+    }
+
+    /// The file being read.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     fn invalid(&self, line: u64, problem: Problem) -> FileError {
@@ -421,132 +515,88 @@ impl InputReader {
         }
     }
 
-    fn malformed(&self, e: csv::Error) -> FileError {
-        malformed(&self.path, &self.breaks, e)
-    }
-
     /// The next row and its line, or `None` at the end of the file (an error if the file
     /// had no row at all).
-    fn next_row(&mut self) -> Option<Result<(u64, InputRow), FileError>> {
+    fn next_row(&mut self) -> Option<Result<Row<C>, FileError>> {
         loop {
             match self.records.read_record(&mut self.record) {
                 Ok(false) if self.rows == 0 => {
                     return Some(Err(self.invalid(self.header_line + 1, Problem::NoRows)));
                 }
                 Ok(false) => return None,
-                Err(e) => return Some(Err(self.malformed(e))),
+                Err(e) => return Some(Err(malformed(&self.path, &self.breaks, e))),
                 Ok(true) => {}
             }
-            let record = &self.record;
-            let line = record
+            let line = self
+                .record
                 .position()
                 .map_or(0, |p| self.breaks.borrow_mut().line_at(p.byte()));
-            if record.len() == 1 && record.get(0).map(trimmed) == Some("") {
+            if self.record.len() == 1 && self.record.get(0).map(trimmed) == Some("") {
                 continue; // a blank line
             }
-            let check = RowCheck {
-                path: &self.path,
-                columns: self.columns,
-                width: self.width,
-                expected_dt: self.expected_dt,
+            let values = match self.check() {
+                Ok(values) => values,
+                Err(problem) => return Some(Err(self.invalid(line, problem))),
             };
-            let row = match check.row(record, line, self.previous) {
-                Ok(row) => row,
-                Err(e) => return Some(Err(e)),
-            };
-            self.previous = Some(row.t);
+            self.previous = values[0];
             self.rows += 1;
-            return Some(Ok((line, row)));
+            return Some(Ok((line, values)));
         }
     }
-}
 
-/// What a row is checked against: the header's columns and width and the time grid.
-struct RowCheck<'a> {
-    path: &'a Path,
-    columns: (usize, usize, usize),
-    width: usize,
-    expected_dt: f64,
-}
-
-impl RowCheck<'_> {
-    /// Checks and converts one record at `line`, the row before it at time `previous`.
-    fn row(
-        &self,
-        record: &csv::StringRecord,
-        line: u64,
-        previous: Option<f64>,
-    ) -> Result<InputRow, FileError> {
-        let invalid = |line: u64, problem: Problem| FileError::Invalid {
-            path: self.path.to_path_buf(),
-            line,
-            problem,
-        };
-        let width = self.width;
-        if record.len() != width {
-            let (expected, found) = (width, record.len());
-            let problem = if found < width {
-                Problem::ShortRow { expected, found }
-            } else {
-                Problem::LongRow { expected, found }
-            };
-            return Err(invalid(line, problem));
+    /// Checks and converts the current record (SPEC.md §9): its width, each column's
+    /// number, and the time against the row before.
+    fn check(&self) -> Result<[Option<f64>; C], Problem> {
+        let record = &self.record;
+        let (expected, found) = (self.width, record.len());
+        if found < expected {
+            return Err(Problem::ShortRow { expected, found });
         }
-        let (ct, ca, cp) = self.columns;
-        let expected_dt = self.expected_dt;
-        let field = |index: usize, name: &'static str| -> Result<Option<f64>, FileError> {
-            let text = trimmed(record.get(index).unwrap_or(""));
+        if found > expected {
+            return Err(Problem::LongRow { expected, found });
+        }
+        let mut values = [None; C];
+        for ((value, &position), &(column, need)) in values
+            .iter_mut()
+            .zip(&self.positions)
+            .zip(&self.layout.columns)
+        {
+            let text = trimmed(record.get(position).unwrap_or(""));
             if text.is_empty() {
-                return Ok(None);
+                if need == Need::Required {
+                    return Err(Problem::EmptyField(column));
+                }
+                continue;
             }
-            let value: f64 = text.parse().map_err(|_| {
-                invalid(
-                    line,
-                    Problem::Unparsable {
-                        column: name,
-                        text: text.to_string(),
-                    },
-                )
+            let x: f64 = text.parse().map_err(|_| Problem::Unparsable {
+                column,
+                text: text.to_string(),
             })?;
-            if value.is_finite() {
-                Ok(Some(value))
-            } else {
-                Err(invalid(
-                    line,
-                    Problem::NonFinite {
-                        column: name,
-                        text: text.to_string(),
-                    },
-                ))
+            if !x.is_finite() {
+                return Err(Problem::NonFinite {
+                    column,
+                    text: text.to_string(),
+                });
             }
-        };
-        let required = |index, name| {
-            field(index, name)?.ok_or_else(|| invalid(line, Problem::EmptyField(name)))
-        };
-        let t = required(ct, "t")?;
-        let accel = required(ca, "accel")?;
-        let pos = field(cp, "pos")?;
-        if let Some(prev) = previous {
-            if t <= prev {
-                return Err(invalid(line, Problem::NotIncreasing { previous: prev, t }));
+            *value = Some(x);
+        }
+        if let (Some(previous), Some(t)) = (self.previous, values[0]) {
+            if t <= previous {
+                return Err(Problem::NotIncreasing { previous, t });
             }
-            let step = t - prev;
-            if (step - expected_dt).abs() > TIME_STEP_TOLERANCE {
-                return Err(invalid(
-                    line,
-                    Problem::Uneven {
-                        expected: expected_dt,
-                        step,
-                    },
-                ));
+            if let TimeRule::Grid { step: expected } = self.layout.time {
+                let step = t - previous;
+                if (step - expected).abs() > TIME_STEP_TOLERANCE {
+                    return Err(Problem::Uneven { expected, step });
+                }
             }
         }
-        Ok(InputRow { t, accel, pos })
+        Ok(values)
     }
 }
 
-impl Iterator for InputReader {
-    type Item = Result<(u64, InputRow), FileError>;
+impl<const C: usize> Iterator for Records<C> {
+    type Item = Result<Row<C>, FileError>;
 
     fn next(&mut self) -> Option<Self::Item> {
         if self.done {
@@ -557,6 +607,43 @@ impl Iterator for InputReader {
             self.done = true;
         }
         item
+    }
+}
+
+/// A streaming reader of an input file of the 1-D INS (SPEC.md §5.7, §9): [`Records`] of
+/// [`Layout::input`], each row as an [`InputRow`] with its physical line.
+#[derive(Debug)]
+pub struct InputReader {
+    records: Records<3>,
+}
+
+impl InputReader {
+    /// Opens `path` and reads its header (the columns `t`, `accel`, `pos` in any order,
+    /// other columns ignored); rows are to be spaced by $1/F_s$ = `1/fs`.
+    ///
+    /// # Errors
+    /// [`FileError::Io`] if the file cannot be read; [`FileError::Invalid`] for an empty
+    /// file, a malformed header or a missing column.
+    pub fn open(path: &Path, fs: f64) -> Result<Self, FileError> {
+        Ok(Self {
+            records: Records::open(path, Layout::input(fs))?,
+        })
+    }
+}
+
+impl Iterator for InputReader {
+    type Item = Result<(u64, InputRow), FileError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        Some(
+            self.records
+                .next()?
+                .and_then(|(line, values)| match values {
+                    [Some(t), Some(accel), pos] => Ok((line, InputRow { t, accel, pos })),
+                    // Unreachable: `Records` refuses an empty required field.
+                    _ => Err(self.records.invalid(line, Problem::EmptyField("t"))),
+                }),
+        )
     }
 }
 
@@ -587,7 +674,7 @@ pub fn write_atomic(
     }
     let temp = builder.tempfile_in(&dir).map_err(io_error)?;
     {
-        let mut w = BufWriter::new(temp.as_file());
+        let mut w = BufWriter::with_capacity(1 << 16, temp.as_file());
         write(&mut w).map_err(io_error)?;
         w.flush().map_err(io_error)?;
     }
@@ -596,18 +683,196 @@ pub fn write_atomic(
     Ok(())
 }
 
+/// Rows handed to the writer of [`write_rows_atomic`], in batches.
+const BATCH: usize = 1024;
+
+/// What the producer of [`write_rows_atomic`] sends its writer.
+enum Batch<R> {
+    /// Rows to write, in order.
+    Rows(Vec<R>),
+    /// Everything was produced: keep the file.
+    Commit,
+}
+
+/// Where the producer of [`write_rows_atomic`] puts its rows: [`push`](Self::push) one at a
+/// time; they are written, in order, by a thread of their own.
+pub struct RowSink<R> {
+    path: PathBuf,
+    batch: Vec<R>,
+    full: std::sync::mpsc::SyncSender<Batch<R>>,
+    empty: std::sync::mpsc::Receiver<Vec<R>>,
+    /// A send failed: the writer stopped on an error of its own.
+    writer_stopped: bool,
+}
+
+impl<R> std::fmt::Debug for RowSink<R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RowSink")
+            .field("path", &self.path)
+            .field("pending", &self.batch.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl<R> RowSink<R> {
+    /// Queues `row` for writing.
+    ///
+    /// # Errors
+    /// [`FileError::Io`] if the writer has stopped on an error (a full disk, say);
+    /// [`write_rows_atomic`] then returns the writer's own error.
+    pub fn push(&mut self, row: R) -> Result<(), FileError> {
+        self.batch.push(row);
+        if self.batch.len() >= BATCH {
+            self.send()?;
+        }
+        Ok(())
+    }
+
+    fn send(&mut self) -> Result<(), FileError> {
+        let next = self
+            .empty
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(BATCH));
+        let rows = std::mem::replace(&mut self.batch, next);
+        self.full.send(Batch::Rows(rows)).map_err(|_| {
+            self.writer_stopped = true;
+            FileError::Io {
+                path: self.path.clone(),
+                source: io::Error::other("the writer stopped"),
+            }
+        })
+    }
+}
+
+/// Streams rows into `path` atomically (SPEC.md §9): `produce` pushes rows into a
+/// [`RowSink`] while a second thread formats them with `write_row` under `header` into a
+/// temporary file beside `path` ([`write_atomic`]), which replaces `path` only if `produce`
+/// returns `Ok` and every write succeeded. Memory is a few batches of rows, whatever their
+/// number; reading and filtering run beside the formatting and writing, on two cores.
+///
+/// ```
+/// use estim_nav::files::{self, OutputRow, FileError};
+/// # fn main() -> Result<(), FileError> {
+/// let dir = tempfile::tempdir().expect("a temporary directory");
+/// let path = dir.path().join("out.csv");
+/// files::write_rows_atomic(&path, files::OUTPUT_HEADER, files::write_output_row, |sink| {
+///     for k in 0..3 {
+///         let t = k as f64 * 0.01;
+///         sink.push(OutputRow { t, p: t, v: 1.0, b: 0.0, sigma: None })?;
+///     }
+///     Ok::<(), FileError>(())
+/// })?;
+/// let text = std::fs::read_to_string(&path).expect("written");
+/// assert_eq!(text, "t,p,v,b,sigma_p,sigma_v,sigma_b\n0.0,0.0,1.0,0.0,,,\n\
+///                   0.01,0.01,1.0,0.0,,,\n0.02,0.02,1.0,0.0,,,\n");
+/// # Ok(())
+/// # }
+/// ```
+///
+/// # Errors
+/// `produce`'s error (nothing is left at `path`), or the writer's [`FileError::Io`].
+pub fn write_rows_atomic<R, E>(
+    path: &Path,
+    header: &str,
+    write_row: impl Fn(&mut dyn Write, &R) -> io::Result<()> + Send,
+    produce: impl FnOnce(&mut RowSink<R>) -> Result<(), E>,
+) -> Result<(), E>
+where
+    R: Send,
+    E: From<FileError>,
+{
+    use std::sync::mpsc::sync_channel;
+    let (full, batches) = sync_channel::<Batch<R>>(4);
+    let (recycle, empty) = sync_channel::<Vec<R>>(8);
+    std::thread::scope(|scope| {
+        let writer = scope.spawn(move || {
+            write_atomic(path, |w| {
+                w.write_all(header.as_bytes())?;
+                w.write_all(b"\n")?;
+                for batch in batches {
+                    match batch {
+                        Batch::Rows(mut rows) => {
+                            for row in &rows {
+                                write_row(w, row)?;
+                            }
+                            rows.clear();
+                            // A full recycling queue drops the buffer.
+                            let _ = recycle.try_send(rows);
+                        }
+                        Batch::Commit => return Ok(()),
+                    }
+                }
+                // The producer stopped without committing: discard the file.
+                Err(io::Error::other("not committed"))
+            })
+        });
+        let mut sink = RowSink {
+            path: path.to_path_buf(),
+            batch: Vec::with_capacity(BATCH),
+            full,
+            empty,
+            writer_stopped: false,
+        };
+        let produced = produce(&mut sink).and_then(|()| {
+            if !sink.batch.is_empty() {
+                sink.send()?;
+            }
+            sink.full.send(Batch::Commit).map_err(|_| {
+                sink.writer_stopped = true;
+                FileError::Io {
+                    path: path.to_path_buf(),
+                    source: io::Error::other("the writer stopped"),
+                }
+            })?;
+            Ok(())
+        });
+        let writer_stopped = sink.writer_stopped;
+        drop(sink);
+        let written = writer.join().unwrap_or_else(|_| {
+            Err(FileError::Io {
+                path: path.to_path_buf(),
+                source: io::Error::other("the writer thread panicked"),
+            })
+        });
+        match produced {
+            // The producer's error, unless it only reports that the writer stopped.
+            Err(e) if !writer_stopped => Err(e),
+            _ => written.map_err(E::from),
+        }
+    })
+}
+
+/// Writes one input row (`t,accel,pos`, SPEC.md §5.7) in the shortest round-trip form.
+///
+/// # Errors
+/// Any error of `w`.
+pub fn write_input_row(w: &mut dyn Write, r: &InputRow) -> io::Result<()> {
+    write_fields(w, &[Some(r.t), Some(r.accel), r.pos])
+}
+
+/// Writes one truth row (`t,p,v,a,b`) in the shortest round-trip form.
+///
+/// # Errors
+/// Any error of `w`.
+pub fn write_truth_row(w: &mut dyn Write, r: &TruthRow) -> io::Result<()> {
+    write_fields(w, &[Some(r.t), Some(r.p), Some(r.v), Some(r.a), Some(r.b)])
+}
+
+/// The header line of an input file (SPEC.md §5.7).
+pub const INPUT_HEADER: &str = "t,accel,pos";
+
+/// The header line of a truth file.
+pub const TRUTH_HEADER: &str = "t,p,v,a,b";
+
 /// Writes an input file (`t,accel,pos`), atomically. Numbers are written in the shortest
-/// round-trip form (ryu), so reading them back gives the same `f64` bits.
+/// round-trip form (zmij), so reading them back gives the same `f64` bits.
 ///
 /// # Errors
 /// [`FileError::Io`].
 pub fn write_input(path: &Path, rows: &[InputRow]) -> Result<(), FileError> {
     write_atomic(path, |w| {
-        writeln!(w, "t,accel,pos")?;
-        for r in rows {
-            write_fields(w, &[Some(r.t), Some(r.accel), r.pos])?;
-        }
-        Ok(())
+        writeln!(w, "{INPUT_HEADER}")?;
+        rows.iter().try_for_each(|r| write_input_row(w, r))
     })
 }
 
@@ -617,11 +882,8 @@ pub fn write_input(path: &Path, rows: &[InputRow]) -> Result<(), FileError> {
 /// [`FileError::Io`].
 pub fn write_truth(path: &Path, rows: &[TruthRow]) -> Result<(), FileError> {
     write_atomic(path, |w| {
-        writeln!(w, "t,p,v,a,b")?;
-        for r in rows {
-            write_fields(w, &[Some(r.t), Some(r.p), Some(r.v), Some(r.a), Some(r.b)])?;
-        }
-        Ok(())
+        writeln!(w, "{TRUTH_HEADER}")?;
+        rows.iter().try_for_each(|r| write_truth_row(w, r))
     })
 }
 
@@ -633,10 +895,7 @@ pub fn write_truth(path: &Path, rows: &[TruthRow]) -> Result<(), FileError> {
 pub fn write_output(path: &Path, rows: &[OutputRow]) -> Result<(), FileError> {
     write_atomic(path, |w| {
         writeln!(w, "{OUTPUT_HEADER}")?;
-        for r in rows {
-            write_output_row(w, r)?;
-        }
-        Ok(())
+        rows.iter().try_for_each(|r| write_output_row(w, r))
     })
 }
 
@@ -644,7 +903,7 @@ pub fn write_output(path: &Path, rows: &[OutputRow]) -> Result<(), FileError> {
 pub const OUTPUT_HEADER: &str = "t,p,v,b,sigma_p,sigma_v,sigma_b";
 
 /// Writes one output row (after [`OUTPUT_HEADER`]), numbers in the shortest form that reads
-/// back to the same `f64` (ryu: `0.01`, `1.0`, `1e-7`), empty σ where there is no filter:
+/// back to the same `f64` (`0.01`, `1.0`, `1e-7`), empty σ where there is no filter:
 /// what [`write_output`] writes per row, for writers that stream.
 ///
 /// # Errors
@@ -654,17 +913,40 @@ pub fn write_output_row(w: &mut dyn Write, r: &OutputRow) -> io::Result<()> {
     write_fields(w, &[Some(r.t), Some(r.p), Some(r.v), Some(r.b), sp, sv, sb])
 }
 
-/// One CSV row of numbers, each in the shortest form that reads back to the same `f64`
-/// (ryu), `None` as an empty field: the one number writer of every file here.
-fn write_fields(w: &mut dyn Write, fields: &[Option<f64>]) -> io::Result<()> {
-    let mut numbers = ryu::Buffer::new();
+/// Writes one CSV row of numbers, each in the shortest form that reads back to the same
+/// `f64` (zmij, the Schubfach/xjb shortest round trip: `0.01`, `1.0`, `1e-7`, `1.5e+300`),
+/// `None` as an empty field: the one number writer of every recorded-data file (SPEC.md §9),
+/// for rows of any width. The row is formatted on the stack and handed to `w` in as few
+/// writes as its width allows (one for up to 20 numbers).
+///
+/// # Errors
+/// Any error of `w`.
+pub fn write_fields(w: &mut dyn Write, fields: &[Option<f64>]) -> io::Result<()> {
+    // At most 24 bytes a number (`-2.2250738585072014e-308`), and a separator.
+    const ROOM: usize = 25;
+    let mut line = [0u8; 20 * ROOM];
+    let mut len = 0;
+    let mut numbers = zmij::Buffer::new();
     for (i, x) in fields.iter().enumerate() {
+        if len + ROOM + 1 > line.len() {
+            w.write_all(&line[..len])?;
+            len = 0;
+        }
         if i > 0 {
-            w.write_all(b",")?;
+            line[len] = b',';
+            len += 1;
         }
         if let Some(x) = x {
-            w.write_all(numbers.format(*x).as_bytes())?;
+            let text = numbers.format(*x).as_bytes();
+            let end = (len + text.len()).min(line.len());
+            line[len..end].copy_from_slice(&text[..end - len]);
+            len = end;
         }
     }
-    w.write_all(b"\n")
+    if len == line.len() {
+        w.write_all(&line[..len])?;
+        len = 0;
+    }
+    line[len] = b'\n';
+    w.write_all(&line[..=len])
 }

@@ -145,43 +145,98 @@ impl Scenario {
     }
 }
 
-/// Simulates a recording (SPEC.md §5.2): the samples $t_k = k/F_s$ for
-/// $k = 0, 1, \dots$ while $t_k < T$,
+/// A recording being simulated (SPEC.md §5.2), one sample at a time: an iterator of
+/// `(input, truth)` rows, memory independent of the duration. [`simulate`] collects it.
+///
+/// The samples are $t_k = k/F_s$ for $k = 0, 1, \dots$ while $t_k < T$,
 /// $$\tilde a_k = a(t_k) + b_k + w_{a,k},\quad w_{a,k} \sim \mathcal N(0, N_a^2 F_s),\qquad
 ///   z_k = p(t_k) + v_k,\quad v_k \sim \mathcal N(0, \sigma_p^2),$$
 /// with the exact discrete Gauss–Markov bias $b_0 \sim \mathcal N(0, \sigma_{BI}^2)$,
 /// $b_{k} = e^{-dt/\tau} b_{k-1} + \eta_k$, $\eta_k \sim \mathcal N(0, \sigma_{BI}^2(1 - e^{-2dt/\tau}))$.
 /// Every draw comes from one ChaCha8 generator seeded with `seed`, in a fixed order
 /// ($b_0$; then per sample $w_{a,k}$, $v_k$ if there is a fix, $\eta_{k+1}$).
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    scenario: Scenario,
+    rng: ChaCha8Rng,
+    dt: f64,
+    sigma_w: f64,
+    decay: f64,
+    sigma_eta: f64,
+    samples: usize,
+    k: usize,
+    b: f64,
+}
+
+impl Simulation {
+    /// Starts a recording of `scenario` (draws $b_0$).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for $F_s \le 0$, $T \le 0$, $\sigma_p \le 0$ or a profile
+    /// parameter that is not finite.
+    pub fn new(scenario: &Scenario) -> Result<Self, Error> {
+        let s = scenario;
+        positive("fs", s.fs)?;
+        positive("duration", s.duration)?;
+        positive("sigma_p", s.sigma_p)?;
+        let (p0, v0, a0) = s.profile.truth(0.0);
+        finite("profile", p0 + v0 + a0)?;
+        let dt = 1.0 / s.fs;
+        let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
+        let b = s.spec.bias_instability() * normal(&mut rng);
+        Ok(Self {
+            scenario: *s,
+            rng,
+            dt,
+            sigma_w: s.spec.sample_noise_variance(s.fs).sqrt(),
+            decay: s.spec.bias_decay(dt),
+            sigma_eta: s.spec.bias_step_variance(dt).sqrt(),
+            samples: (s.duration * s.fs).ceil() as usize,
+            k: 0,
+            b,
+        })
+    }
+
+    /// The number of samples of the whole recording, $\lceil T F_s \rceil$.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+}
+
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+impl Iterator for Simulation {
+    type Item = (InputRow, TruthRow);
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.k >= self.samples {
+            return None;
+        }
+        let (s, k, b) = (&self.scenario, self.k, self.b);
+        let t = k as f64 * self.dt;
+        let (p, v, a) = s.profile.truth(t);
+        let accel = a + b + self.sigma_w * normal(&mut self.rng);
+        let fix = s.fix_every > 0 && k % s.fix_every == 0;
+        let pos = fix.then(|| p + s.sigma_p * normal(&mut self.rng));
+        self.b = self.decay * b + self.sigma_eta * normal(&mut self.rng);
+        self.k += 1;
+        Some((InputRow { t, accel, pos }, TruthRow { t, p, v, a, b }))
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = self.samples - self.k;
+        (left, Some(left))
+    }
+}
+
+impl ExactSizeIterator for Simulation {}
+
+/// Simulates a whole recording (SPEC.md §5.2) in memory: [`Simulation`] collected.
 ///
 /// # Errors
-/// [`Error::InvalidParameter`] for $F_s \le 0$, $T \le 0$, $\sigma_p \le 0$ or a profile
-/// parameter that is not finite.
+/// As [`Simulation::new`].
 pub fn simulate(scenario: &Scenario) -> Result<(Vec<InputRow>, Vec<TruthRow>), Error> {
-    let s = scenario;
-    positive("fs", s.fs)?;
-    positive("duration", s.duration)?;
-    positive("sigma_p", s.sigma_p)?;
-    let (p0, v0, a0) = s.profile.truth(0.0);
-    finite("profile", p0 + v0 + a0)?;
-    let dt = 1.0 / s.fs;
-    let samples = (s.duration * s.fs).ceil() as usize;
-    let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
-    let mut normal = move || -> f64 { StandardNormal.sample(&mut rng) };
-    let sigma_w = s.spec.sample_noise_variance(s.fs).sqrt();
-    let decay = s.spec.bias_decay(dt);
-    let sigma_eta = s.spec.bias_step_variance(dt).sqrt();
-    let mut b = s.spec.bias_instability() * normal();
-    let mut inputs = Vec::with_capacity(samples);
-    let mut truth = Vec::with_capacity(samples);
-    for k in 0..samples {
-        let t = k as f64 * dt;
-        let (p, v, a) = s.profile.truth(t);
-        let accel = a + b + sigma_w * normal();
-        let pos = (s.fix_every > 0 && k % s.fix_every == 0).then(|| p + s.sigma_p * normal());
-        inputs.push(InputRow { t, accel, pos });
-        truth.push(TruthRow { t, p, v, a, b });
-        b = decay * b + sigma_eta * normal();
-    }
-    Ok((inputs, truth))
+    Ok(Simulation::new(scenario)?.unzip())
 }
