@@ -222,6 +222,35 @@ fn rows_of_any_width_are_written_in_the_shortest_round_trip_form() {
     )
     .unwrap();
     assert_eq!(String::from_utf8(out).unwrap(), "0.01,1.0,1e-7,-0.0,\n");
+    // Never NaN or inf in a file (SPEC.md §9): refused, naming the field.
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let error = files::write_fields(&mut Vec::new(), &[Some(1.0), Some(bad)]).unwrap_err();
+        assert_eq!(error.kind(), std::io::ErrorKind::InvalidData);
+        assert!(
+            error.to_string().starts_with("field 2 of a row is"),
+            "{error}"
+        );
+    }
+    // Through the streaming writer: an error naming the file, and no file.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nan.csv");
+    let refused = files::write_rows_atomic(
+        &path,
+        "x",
+        |w, x: &f64| files::write_fields(w, &[Some(*x)]),
+        |sink| (0..2000).try_for_each(|k| sink.push(if k == 1500 { f64::NAN } else { k as f64 })),
+    );
+    match refused {
+        Err(FileError::Io { path: p, source }) => {
+            assert_eq!(p, path);
+            assert!(
+                source.to_string().contains("NaN, not a finite number"),
+                "{source}"
+            );
+        }
+        other => panic!("expected an I/O error, got {other:?}"),
+    }
+    assert!(!path.exists());
 }
 
 #[test]

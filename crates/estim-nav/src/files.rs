@@ -920,7 +920,9 @@ pub fn write_output_row(w: &mut dyn Write, r: &OutputRow) -> io::Result<()> {
 /// writes as its width allows (one for up to 20 numbers).
 ///
 /// # Errors
-/// Any error of `w`.
+/// [`io::ErrorKind::InvalidData`] for a NaN or infinite number (nothing of the row is
+/// written after the field before it; a file being written atomically is then discarded);
+/// any error of `w`.
 pub fn write_fields(w: &mut dyn Write, fields: &[Option<f64>]) -> io::Result<()> {
     // At most 24 bytes a number (`-2.2250738585072014e-308`), and a separator.
     const ROOM: usize = 25;
@@ -937,6 +939,14 @@ pub fn write_fields(w: &mut dyn Write, fields: &[Option<f64>]) -> io::Result<()>
             len += 1;
         }
         if let Some(x) = x {
+            if !x.is_finite() {
+                // SPEC.md §9: never NaN or inf in a file; whatever produced it should have
+                // refused first.
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidData,
+                    format!("field {} of a row is {x}, not a finite number", i + 1),
+                ));
+            }
             let text = numbers.format(*x).as_bytes();
             let end = (len + text.len()).min(line.len());
             line[len..end].copy_from_slice(&text[..end - len]);
