@@ -1,7 +1,7 @@
 //! The Gaussian state estimate $(\hat x, P)$.
 
 use crate::linalg::{Ldlt, ensure_finite, validate_covariance};
-use crate::{Error, Quantity, Real};
+use crate::{Error, Manifold, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
 
 /// A Gaussian state estimate: the mean $\hat x$ and the covariance
@@ -13,14 +13,17 @@ use nalgebra::{SMatrix, SVector};
 ///
 /// # Generic parameters
 /// - `T`: the scalar, `f64` or `f32`.
-/// - `N`: the state dimension.
+/// - `N`: the state dimension (of the tangent space, for a state on a manifold).
+/// - `X`: the state's type, a [`Manifold`] of dimension `N`: [`SVector`] (the default) or
+///   a state that is not a vector (SPEC.md §7.2), whose covariance is that of
+///   $x \boxminus \hat x$.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Estimate<T: Real, const N: usize> {
-    pub(crate) state: SVector<T, N>,
+pub struct Estimate<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>> {
+    pub(crate) state: X,
     pub(crate) covariance: SMatrix<T, N, N>,
 }
 
-impl<T: Real, const N: usize> Estimate<T, N> {
+impl<T: Real, const N: usize, X: Manifold<T, N>> Estimate<T, N, X> {
     /// Relative symmetry tolerance $\sqrt{\varepsilon}$ of `T` (about 1.5e-8 for `f64`,
     /// 3.5e-4 for `f32`): entries must satisfy
     /// $|P_{ij} - P_{ji}| \le \sqrt{\varepsilon}\\\\,\sqrt{P_{ii} P_{jj}}$. Loose enough for a
@@ -35,8 +38,8 @@ impl<T: Real, const N: usize> Estimate<T, N> {
     /// # Errors
     /// [`Error::NonFinite`] (for [`Quantity::State`] or [`Quantity::Covariance`]),
     /// [`Error::NotSymmetric`], or [`Error::NotPositiveDefinite`].
-    pub fn new(state: SVector<T, N>, covariance: SMatrix<T, N, N>) -> Result<Self, Error> {
-        ensure_finite(&state, Quantity::State)?;
+    pub fn new(state: X, covariance: SMatrix<T, N, N>) -> Result<Self, Error> {
+        ensure_state_finite(&state, Quantity::State)?;
         let covariance = validate_covariance(
             &covariance,
             Self::symmetry_tolerance(),
@@ -49,13 +52,13 @@ impl<T: Real, const N: usize> Estimate<T, N> {
     ///
     /// # Errors
     /// As [`Estimate::new`]; a zero or non-finite σ is refused.
-    pub fn from_std_devs(state: SVector<T, N>, sigma: SVector<T, N>) -> Result<Self, Error> {
+    pub fn from_std_devs(state: X, sigma: SVector<T, N>) -> Result<Self, Error> {
         Self::new(state, SMatrix::from_diagonal(&sigma.component_mul(&sigma)))
     }
 
     /// The mean $\hat x$.
     #[inline]
-    pub fn state(&self) -> &SVector<T, N> {
+    pub fn state(&self) -> &X {
         &self.state
     }
 
@@ -71,20 +74,38 @@ impl<T: Real, const N: usize> Estimate<T, N> {
     }
 
     /// Splits into `(x̂, P)`.
-    pub fn into_parts(self) -> (SVector<T, N>, SMatrix<T, N, N>) {
+    pub fn into_parts(self) -> (X, SMatrix<T, N, N>) {
         (self.state, self.covariance)
     }
 
     /// The normalized estimation error squared against a known truth (SPEC.md §3):
-    /// $\mathrm{NEES} = e^\mathsf{T} P^{-1} e,\ e = x - \hat x$, χ² with `N` degrees of
-    /// freedom for a consistent filter.
+    /// $\mathrm{NEES} = e^\mathsf{T} P^{-1} e,\ e = x \boxminus \hat x$ ($x - \hat x$ for a
+    /// vector; SPEC.md §7.2), χ² with `N` degrees of freedom for a consistent filter.
     ///
     /// # Errors
     /// [`Error::NonFinite`] if `truth` is not finite; [`Error::NotPositiveDefinite`] if $P$
     /// has lost definiteness numerically.
-    pub fn nees(&self, truth: &SVector<T, N>) -> Result<T, Error> {
-        ensure_finite(truth, Quantity::State)?;
-        let e = truth - self.state;
+    pub fn nees(&self, truth: &X) -> Result<T, Error> {
+        ensure_state_finite(truth, Quantity::State)?;
+        let e = truth.minus(&self.state);
         Ok(Ldlt::new(&self.covariance, Quantity::Covariance)?.inverse_quadratic_form(&e))
+    }
+}
+
+/// [`Error::NonFinite`] for `quantity` unless every number of `x` is finite: at the first
+/// offending entry of a vector; at (0, 0) for a state that is not one.
+#[inline]
+pub(crate) fn ensure_state_finite<T: Real, const N: usize, X: Manifold<T, N>>(
+    x: &X,
+    quantity: Quantity,
+) -> Result<(), Error> {
+    match x.as_vector() {
+        Some(v) => ensure_finite(v, quantity),
+        None if x.is_finite() => Ok(()),
+        None => Err(Error::NonFinite {
+            quantity,
+            row: 0,
+            col: 0,
+        }),
     }
 }

@@ -1,9 +1,11 @@
 //! The Kalman filter of SPEC.md §3, in any covariance form of §6.
 
 use crate::covariance::{CovarianceFactor, CovarianceForm, Dense, FormKind, Joseph};
+use crate::estimate::ensure_state_finite;
 use crate::linalg::{Ldlt, ensure_finite, ensure_noise_covariance, is_finite, selected_states};
 use crate::{
-    DiscreteStep, Error, Estimate, Lent, MeasurementJacobian, ProcessModel, Quantity, Real, Step,
+    DiscreteStep, Error, Estimate, Lent, Manifold, MeasurementJacobian, ProcessModel, Quantity,
+    Real, Step,
 };
 use nalgebra::{SMatrix, SVector};
 
@@ -31,10 +33,11 @@ pub struct Innovation<T: Real, const M: usize> {
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
 /// - `M`: the measurement dimension.
+/// - `X`: the state's type ([`Manifold`]; a vector by default).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Posterior<T: Real, const N: usize, const M: usize> {
+pub struct Posterior<T: Real, const N: usize, const M: usize, X: Manifold<T, N> = SVector<T, N>> {
     /// $\hat x^+$.
-    pub state: SVector<T, N>,
+    pub state: X,
     /// $P^+$ (exactly symmetric).
     pub covariance: SMatrix<T, N, N>,
     /// The gain $K = P^- H^\mathsf{T} S^{-1}$.
@@ -118,17 +121,26 @@ pub fn update_gaussian<T: Real, const N: usize, const M: usize>(
 /// - `N`: the state dimension.
 /// - `F`: the [`CovarianceForm`]: [`Joseph`] (the default), [`Ud`](crate::Ud) or
 ///   [`SquareRoot`](crate::SquareRoot).
+/// - `X`: the state's type, a [`Manifold`] of dimension `N` (SPEC.md §7.2): [`SVector`]
+///   (the default), or a state that is not a vector — a unit quaternion, a pose — whose
+///   updates are applied as $\hat x^+ = \hat x^- \boxplus K\nu$ and whose covariance is that of
+///   the correction. Vectors take the plain path, with the same bits as $\hat x + K\nu$.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct KalmanFilter<T: Real, const N: usize, F: CovarianceForm = Joseph> {
-    state: SVector<T, N>,
+pub struct KalmanFilter<
+    T: Real,
+    const N: usize,
+    F: CovarianceForm = Joseph,
+    X: Manifold<T, N> = SVector<T, N>,
+> {
+    state: X,
     factor: F::Factor<T, N>,
     time: T,
 }
 
-impl<T: Real, const N: usize> KalmanFilter<T, N, Joseph> {
+impl<T: Real, const N: usize, X: Manifold<T, N>> KalmanFilter<T, N, Joseph, X> {
     /// A filter in the [`Joseph`] form starting from the validated estimate
     /// $(\hat x_0, P_0)$ at time 0.
-    pub fn new(initial: Estimate<T, N>) -> Self {
+    pub fn new(initial: Estimate<T, N, X>) -> Self {
         Self {
             state: initial.state,
             factor: Dense::from_validated(initial.covariance),
@@ -140,21 +152,21 @@ impl<T: Real, const N: usize> KalmanFilter<T, N, Joseph> {
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] if `t0` is not finite.
-    pub fn with_time(initial: Estimate<T, N>, t0: T) -> Result<Self, Error> {
+    pub fn with_time(initial: Estimate<T, N, X>, t0: T) -> Result<Self, Error> {
         let mut filter = Self::new(initial);
         filter.set_time(t0)?;
         Ok(filter)
     }
 }
 
-impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
+impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter<T, N, F, X> {
     /// A filter in the covariance form `form` ([`Joseph`], [`Ud`](crate::Ud) or
     /// [`SquareRoot`](crate::SquareRoot)) starting from $(\hat x_0, P_0)$ at time 0.
     ///
     /// # Errors
     /// [`Error::NotPositiveDefinite`] if $P_0$ cannot be factored in that form (singular
     /// to working precision).
-    pub fn with_form(form: F, initial: Estimate<T, N>) -> Result<Self, Error> {
+    pub fn with_form(form: F, initial: Estimate<T, N, X>) -> Result<Self, Error> {
         let _ = form;
         Ok(Self {
             state: initial.state,
@@ -166,7 +178,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// The current estimate $(\hat x, P)$, $P$ reconstructed from the form's factor
     /// (exactly symmetric).
     #[inline]
-    pub fn estimate(&self) -> Estimate<T, N> {
+    pub fn estimate(&self) -> Estimate<T, N, X> {
         Estimate {
             state: self.state,
             covariance: self.factor.covariance(),
@@ -175,7 +187,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
 
     /// The current state estimate $\hat x$.
     #[inline]
-    pub fn state(&self) -> &SVector<T, N> {
+    pub fn state(&self) -> &X {
         &self.state
     }
 
@@ -227,7 +239,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// # Errors
     /// [`Error::NotPositiveDefinite`] if the covariance cannot be factored in this form;
     /// the filter is then unchanged.
-    pub fn set_estimate(&mut self, estimate: Estimate<T, N>) -> Result<(), Error> {
+    pub fn set_estimate(&mut self, estimate: Estimate<T, N, X>) -> Result<(), Error> {
         self.factor = F::Factor::from_covariance(&estimate.covariance)?;
         self.state = estimate.state;
         Ok(())
@@ -238,8 +250,8 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     ///
     /// # Errors
     /// [`Error::NonFinite`] if `state` is not finite; the filter is unchanged.
-    pub fn set_state(&mut self, state: SVector<T, N>) -> Result<(), Error> {
-        ensure_finite(&state, Quantity::State)?;
+    pub fn set_state(&mut self, state: X) -> Result<(), Error> {
+        ensure_state_finite(&state, Quantity::State)?;
         self.state = state;
         Ok(())
     }
@@ -258,7 +270,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// if $P^-$ is not positive definite (for [`Quantity::ProcessNoise`] when an indefinite
     /// $Q_d$ is the cause). The filter is then unchanged.
     #[inline]
-    pub fn predict<P: ProcessModel<T, N> + ?Sized>(
+    pub fn predict<P: ProcessModel<T, N, X> + ?Sized>(
         &mut self,
         process: &P,
         dt: T,
@@ -272,11 +284,11 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// # Errors
     /// As [`predict`](Self::predict); the filter is then unchanged.
     #[inline]
-    pub fn predict_step<'p, P: ProcessModel<T, N> + ?Sized>(
+    pub fn predict_step<'p, P: ProcessModel<T, N, X> + ?Sized>(
         &mut self,
         process: &'p P,
         dt: T,
-    ) -> Result<DiscreteStep<'p, T, N>, Error> {
+    ) -> Result<DiscreteStep<'p, T, N, X>, Error> {
         let (step, end) = self.step(dt)?;
         let d = process.discrete_step(&self.state, step)?;
         self.commit_predict(&d.state, &d.transition_matrix, &d.process_noise, end)?;
@@ -301,14 +313,25 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     #[inline(always)]
     fn commit_predict(
         &mut self,
-        state: &SVector<T, N>,
+        state: &X,
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
         end: T,
     ) -> Result<(), Error> {
         // Q_d is checked by the form, once per distinct Q_d (with its factorization).
         ensure_finite(phi, Quantity::TransitionMatrix)?;
-        self.factor.predict(state, phi, q)?;
+        match state.as_vector() {
+            // A vector: the form checks the mean with its own result.
+            Some(v) => self.factor.predict(v, phi, q)?,
+            None => {
+                if !state.is_finite() {
+                    return Err(Error::NonFiniteResult {
+                        quantity: Quantity::State,
+                    });
+                }
+                self.factor.predict(&SVector::zeros(), phi, q)?;
+            }
+        }
         self.state = *state;
         self.time = end;
         Ok(())
@@ -326,7 +349,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         z: &SVector<T, M>,
     ) -> Result<Innovation<T, M>, Error>
     where
-        H: MeasurementJacobian<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M, X> + ?Sized,
     {
         let lin = self.linearize(model, Some(z))?;
         let covariance = self.factor.innovation_covariance(&lin.h, &lin.r);
@@ -352,7 +375,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// cannot be factorized.
     pub fn gain<H, const M: usize>(&self, model: &H) -> Result<SMatrix<T, N, M>, Error>
     where
-        H: MeasurementJacobian<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M, X> + ?Sized,
     {
         let lin = self.linearize(model, None)?;
         let s = self.factor.innovation_covariance(&lin.h, &lin.r);
@@ -375,7 +398,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         z: &SVector<T, M>,
     ) -> Result<Innovation<T, M>, Error>
     where
-        H: MeasurementJacobian<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M, X> + ?Sized,
     {
         let lin = self.linearize(model, Some(z))?;
         self.commit_update(&lin)
@@ -391,9 +414,9 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         &self,
         model: &H,
         z: &SVector<T, M>,
-    ) -> Result<Posterior<T, N, M>, Error>
+    ) -> Result<Posterior<T, N, M, X>, Error>
     where
-        H: MeasurementJacobian<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M, X> + ?Sized,
     {
         let lin = self.linearize(model, Some(z))?;
         let mut next = *self;
@@ -415,7 +438,7 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         z: Option<&SVector<T, M>>,
     ) -> Result<Linearized<'m, T, N, M>, Error>
     where
-        H: MeasurementJacobian<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M, X> + ?Sized,
     {
         let x = &self.state;
         let residual = match z {
@@ -446,13 +469,34 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         &mut self,
         lin: &Linearized<'_, T, N, M>,
     ) -> Result<Innovation<T, M>, Error> {
-        self.factor.update(
-            &mut self.state,
-            &lin.residual,
-            &lin.h,
-            lin.selected.as_ref(),
-            &lin.r,
-        )
+        match self.state.as_vector_mut() {
+            // A vector: x̂ + Kν in the form, as written.
+            Some(x) => self
+                .factor
+                .update(x, &lin.residual, &lin.h, lin.selected.as_ref(), &lin.r),
+            // x̂ ⊞ Kν (SPEC.md §7.2): the form computes the correction Kν from zero, and
+            // nothing is committed until the new state is known to be finite.
+            None => {
+                let mut factor = self.factor;
+                let mut correction = SVector::<T, N>::zeros();
+                let innovation = factor.update(
+                    &mut correction,
+                    &lin.residual,
+                    &lin.h,
+                    lin.selected.as_ref(),
+                    &lin.r,
+                )?;
+                let next = self.state.plus(&correction);
+                if !next.is_finite() {
+                    return Err(Error::NonFiniteResult {
+                        quantity: Quantity::State,
+                    });
+                }
+                self.factor = factor;
+                self.state = next;
+                Ok(innovation)
+            }
+        }
     }
 }
 

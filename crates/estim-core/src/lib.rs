@@ -77,6 +77,7 @@ mod estimate;
 mod expm;
 mod kalman;
 pub mod linalg;
+mod manifold;
 mod model;
 pub mod params;
 pub mod reference;
@@ -98,6 +99,7 @@ pub use error::{Error, Quantity};
 pub use estimate::Estimate;
 pub use expm::{BlockUpperTriangular, expm, expm_block_upper_triangular};
 pub use kalman::{Innovation, KalmanFilter, Posterior, update_gaussian};
+pub use manifold::Manifold;
 pub use model::{
     Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
     DiscreteNoise, DiscreteStep, Lent, LinearMeasurement, MeasurementJacobian, MeasurementModel,
@@ -113,7 +115,7 @@ pub mod prelude {
     pub use crate::{
         Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
         DiscreteNoise, DiscreteStep, Error, Estimate, Innovation, KalmanFilter, Lent,
-        LinearMeasurement, MeasurementJacobian, MeasurementModel, NoiseModel, Posterior,
+        LinearMeasurement, Manifold, MeasurementJacobian, MeasurementModel, NoiseModel, Posterior,
         ProcessModel, Real, Step, SystemJacobian, SystemModel,
     };
     pub use crate::{CovarianceForm, FormKind, Joseph, SquareRoot, Ud};

@@ -5,7 +5,7 @@
 //! $z_k = H_k x_k + v_k$, $E\\\\{v_k v_k^\mathsf{T}\\\\} = R_k$.
 
 use crate::linalg::{ensure_finite, is_finite, validate_psd};
-use crate::{Error, Quantity, Real};
+use crate::{Error, Manifold, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
 
 mod sealed {
@@ -163,13 +163,13 @@ impl<A: PartialEq> PartialEq for Lent<'_, A> {
 /// # Generic parameters
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
-pub trait SystemModel<T: Real, const N: usize> {
+pub trait SystemModel<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>> {
     /// [`Discrete`] or [`Continuous`].
     type Domain: TimeDomain;
 
     /// $f(x)$: the state at the end of `step` (discrete) or $\dot x$ at `step.t`
     /// (continuous).
-    fn dynamics(&self, x: &SVector<T, N>, step: Step<T>) -> SVector<T, N>;
+    fn dynamics(&self, x: &X, step: Step<T>) -> X;
 }
 
 /// The Jacobian of a [`SystemModel`], for the filters that linearize: $\Phi = \partial f /
@@ -188,9 +188,12 @@ pub trait SystemModel<T: Real, const N: usize> {
     label = "linearizing needs Φ = ∂f/∂x (or F for a continuous model)",
     note = "implement `SystemJacobian` for the model (return a constant matrix with `Lent::Borrowed`, one computed at x with `.into()`)"
 )]
-pub trait SystemJacobian<T: Real, const N: usize>: SystemModel<T, N> {
-    /// $\partial f/\partial x$ at `x`: $\Phi$ (discrete) or $F$ (continuous).
-    fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>>;
+pub trait SystemJacobian<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>>:
+    SystemModel<T, N, X>
+{
+    /// $\partial f/\partial x$ at `x`: $\Phi$ (discrete) or $F$ (continuous); for a state on
+    /// a manifold, the Jacobian of the correction, $\partial (f(x \boxplus \delta) \boxminus f(x)) / \partial \delta$ at $\delta = 0$.
+    fn jacobian(&self, x: &X, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>>;
 }
 
 /// The process noise of an `N`-state system.
@@ -258,9 +261,15 @@ pub trait NoiseModel<T: Real, const N: usize> {
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
 /// - `M`: the measurement dimension.
-pub trait MeasurementModel<T: Real, const N: usize, const M: usize> {
+pub trait MeasurementModel<
+    T: Real,
+    const N: usize,
+    const M: usize,
+    X: Manifold<T, N> = SVector<T, N>,
+>
+{
     /// The noise-free measurement $h(x)$.
-    fn measurement(&self, x: &SVector<T, N>) -> SVector<T, M>;
+    fn measurement(&self, x: &X) -> SVector<T, M>;
 
     /// The measurement-noise covariance $R$ (symmetric positive semi-definite), lent when
     /// stored.
@@ -328,31 +337,36 @@ pub trait MeasurementModel<T: Real, const N: usize, const M: usize> {
     label = "this filter linearizes: it needs H = ∂h/∂x",
     note = "implement `MeasurementJacobian` for the model (return a constant H with `Lent::Borrowed`, one computed at x with `.into()`)"
 )]
-pub trait MeasurementJacobian<T: Real, const N: usize, const M: usize>:
-    MeasurementModel<T, N, M>
+pub trait MeasurementJacobian<
+    T: Real,
+    const N: usize,
+    const M: usize,
+    X: Manifold<T, N> = SVector<T, N>,
+>: MeasurementModel<T, N, M, X>
 {
-    /// $H$ at `x`: lent when constant, owned when computed at `x`.
-    fn jacobian(&self, x: &SVector<T, N>) -> Lent<'_, SMatrix<T, M, N>>;
+    /// $H$ at `x`: lent when constant, owned when computed at `x`; for a state on a
+    /// manifold, $\partial h(x \boxplus \delta)/\partial \delta$ at $\delta = 0$.
+    fn jacobian(&self, x: &X) -> Lent<'_, SMatrix<T, M, N>>;
 }
 
 /// What one predict of a filter consumes: the propagated mean $f(\hat x)$, the transition
 /// matrix $\Phi$ and the discrete process noise $Q_d$ of the step, each matrix lent by the
 /// model that stores it or owned when computed for the step.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DiscreteStep<'a, T: Real, const N: usize> {
+pub struct DiscreteStep<'a, T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>> {
     /// $f(\hat x)$, the propagated mean ($\Phi \hat x$ for a linear model).
-    pub state: SVector<T, N>,
+    pub state: X,
     /// $\Phi$.
     pub transition_matrix: Lent<'a, SMatrix<T, N, N>>,
     /// $Q_d$.
     pub process_noise: Lent<'a, SMatrix<T, N, N>>,
 }
 
-impl<'a, T: Real, const N: usize> DiscreteStep<'a, T, N> {
+impl<'a, T: Real, const N: usize, X: Manifold<T, N>> DiscreteStep<'a, T, N, X> {
     /// A step whose $\Phi$ and $Q_d$ were computed for it.
     #[inline]
     pub fn new(
-        state: SVector<T, N>,
+        state: X,
         transition_matrix: SMatrix<T, N, N>,
         process_noise: SMatrix<T, N, N>,
     ) -> Self {
@@ -366,7 +380,7 @@ impl<'a, T: Real, const N: usize> DiscreteStep<'a, T, N> {
     /// A step whose $\Phi$ and $Q_d$ are stored by the model and lent.
     #[inline]
     pub fn lent(
-        state: SVector<T, N>,
+        state: X,
         transition_matrix: &'a SMatrix<T, N, N>,
         process_noise: &'a SMatrix<T, N, N>,
     ) -> Self {
@@ -379,7 +393,7 @@ impl<'a, T: Real, const N: usize> DiscreteStep<'a, T, N> {
 
     /// The same step owning its matrices (copies of lent ones), free of the model's borrow.
     #[inline]
-    pub fn into_owned(self) -> DiscreteStep<'static, T, N> {
+    pub fn into_owned(self) -> DiscreteStep<'static, T, N, X> {
         DiscreteStep::new(
             self.state,
             self.transition_matrix.into_owned(),
@@ -399,30 +413,22 @@ impl<'a, T: Real, const N: usize> DiscreteStep<'a, T, N> {
 /// # Generic parameters
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
-pub trait ProcessModel<T: Real, const N: usize> {
+pub trait ProcessModel<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>> {
     /// $(f(\hat x), \Phi, Q_d)$ for `step`, linearized at `x`; a model that stores $\Phi$
     /// and $Q_d$ lends them ([`DiscreteStep::lent`]).
     ///
     /// # Errors
     /// Whatever the model refuses (a discretizer that cannot handle `step.dt`, say).
-    fn discrete_step(
-        &self,
-        x: &SVector<T, N>,
-        step: Step<T>,
-    ) -> Result<DiscreteStep<'_, T, N>, Error>;
+    fn discrete_step(&self, x: &X, step: Step<T>) -> Result<DiscreteStep<'_, T, N, X>, Error>;
 }
 
-impl<T: Real, const N: usize, S, Q> ProcessModel<T, N> for (S, Q)
+impl<T: Real, const N: usize, X: Manifold<T, N>, S, Q> ProcessModel<T, N, X> for (S, Q)
 where
-    S: SystemJacobian<T, N, Domain = Discrete>,
+    S: SystemJacobian<T, N, X, Domain = Discrete>,
     Q: NoiseModel<T, N, Domain = Discrete>,
 {
     #[inline]
-    fn discrete_step(
-        &self,
-        x: &SVector<T, N>,
-        step: Step<T>,
-    ) -> Result<DiscreteStep<'_, T, N>, Error> {
+    fn discrete_step(&self, x: &X, step: Step<T>) -> Result<DiscreteStep<'_, T, N, X>, Error> {
         Ok(DiscreteStep {
             state: self.0.dynamics(x, step),
             transition_matrix: self.0.jacobian(x, step),
@@ -431,28 +437,30 @@ where
     }
 }
 
-impl<T: Real, const N: usize, P: ProcessModel<T, N> + ?Sized> ProcessModel<T, N> for &P {
+impl<T: Real, const N: usize, X: Manifold<T, N>, P: ProcessModel<T, N, X> + ?Sized>
+    ProcessModel<T, N, X> for &P
+{
     #[inline]
-    fn discrete_step(
-        &self,
-        x: &SVector<T, N>,
-        step: Step<T>,
-    ) -> Result<DiscreteStep<'_, T, N>, Error> {
+    fn discrete_step(&self, x: &X, step: Step<T>) -> Result<DiscreteStep<'_, T, N, X>, Error> {
         (**self).discrete_step(x, step)
     }
 }
 
-impl<T: Real, const N: usize, S: SystemModel<T, N> + ?Sized> SystemModel<T, N> for &S {
+impl<T: Real, const N: usize, X: Manifold<T, N>, S: SystemModel<T, N, X> + ?Sized>
+    SystemModel<T, N, X> for &S
+{
     type Domain = S::Domain;
     #[inline]
-    fn dynamics(&self, x: &SVector<T, N>, step: Step<T>) -> SVector<T, N> {
+    fn dynamics(&self, x: &X, step: Step<T>) -> X {
         (**self).dynamics(x, step)
     }
 }
 
-impl<T: Real, const N: usize, S: SystemJacobian<T, N> + ?Sized> SystemJacobian<T, N> for &S {
+impl<T: Real, const N: usize, X: Manifold<T, N>, S: SystemJacobian<T, N, X> + ?Sized>
+    SystemJacobian<T, N, X> for &S
+{
     #[inline]
-    fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
+    fn jacobian(&self, x: &X, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
         (**self).jacobian(x, step)
     }
 }
@@ -465,11 +473,16 @@ impl<T: Real, const N: usize, Q: NoiseModel<T, N> + ?Sized> NoiseModel<T, N> for
     }
 }
 
-impl<T: Real, const N: usize, const M: usize, H: MeasurementModel<T, N, M> + ?Sized>
-    MeasurementModel<T, N, M> for &H
+impl<
+    T: Real,
+    const N: usize,
+    const M: usize,
+    X: Manifold<T, N>,
+    H: MeasurementModel<T, N, M, X> + ?Sized,
+> MeasurementModel<T, N, M, X> for &H
 {
     #[inline]
-    fn measurement(&self, x: &SVector<T, N>) -> SVector<T, M> {
+    fn measurement(&self, x: &X) -> SVector<T, M> {
         (**self).measurement(x)
     }
     #[inline]
@@ -482,11 +495,16 @@ impl<T: Real, const N: usize, const M: usize, H: MeasurementModel<T, N, M> + ?Si
     }
 }
 
-impl<T: Real, const N: usize, const M: usize, H: MeasurementJacobian<T, N, M> + ?Sized>
-    MeasurementJacobian<T, N, M> for &H
+impl<
+    T: Real,
+    const N: usize,
+    const M: usize,
+    X: Manifold<T, N>,
+    H: MeasurementJacobian<T, N, M, X> + ?Sized,
+> MeasurementJacobian<T, N, M, X> for &H
 {
     #[inline]
-    fn jacobian(&self, x: &SVector<T, N>) -> Lent<'_, SMatrix<T, M, N>> {
+    fn jacobian(&self, x: &X) -> Lent<'_, SMatrix<T, M, N>> {
         (**self).jacobian(x)
     }
 }
