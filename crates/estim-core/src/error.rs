@@ -125,6 +125,21 @@ pub enum Error {
         /// Which result.
         quantity: Quantity,
     },
+    /// A measurement refused by a [`ChiSquareGate`](crate::ChiSquareGate): its normalized
+    /// innovation squared $\nu^\mathsf{T} S^{-1} \nu$ exceeds the gate's threshold, the
+    /// `probability` quantile of $\chi^2$ with `dof` degrees of freedom (SPEC.md §3). The
+    /// filter is unchanged.
+    Rejected {
+        /// The measurement's NIS.
+        nis: f64,
+        /// The gate's threshold $\chi^2_{k}(p)$.
+        threshold: f64,
+        /// The gate's probability $p = F_k(\text{threshold})$: the fraction of the
+        /// measurements of a consistent filter it accepts.
+        probability: f64,
+        /// The degrees of freedom $k$: the measurement's dimension.
+        dof: usize,
+    },
 }
 
 impl fmt::Display for Error {
@@ -178,6 +193,31 @@ impl fmt::Display for Error {
             ),
             Error::NonFiniteResult { quantity } => {
                 write!(f, "the computed {quantity} is not finite")
+            }
+            Error::Rejected {
+                nis,
+                threshold,
+                probability,
+                dof,
+            } => {
+                let plural = if dof == 1 { "" } else { "s" };
+                write!(
+                    f,
+                    "measurement rejected by the χ² gate: NIS {nis} exceeds {threshold} "
+                )?;
+                if probability < 1.0 {
+                    write!(
+                        f,
+                        "(the {probability} quantile for {dof} degree{plural} of freedom)"
+                    )
+                } else {
+                    // A threshold given as a number, beyond every quantile below 1 − 2⁻⁵³.
+                    write!(
+                        f,
+                        "(a threshold with probability 1 to double precision for {dof} \
+                         degree{plural} of freedom)"
+                    )
+                }
             }
         }
     }

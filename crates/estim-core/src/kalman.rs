@@ -381,6 +381,40 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
         self.commit_update(&lin)
     }
 
+    /// [`update`](Self::update) behind a χ² gate (SPEC.md §3): `z` is incorporated only if
+    /// its $\mathrm{NIS} = \nu^\mathsf{T} S^{-1} \nu$ is at most the gate's threshold
+    /// $\chi^2_M(p)$, and returns its [`Innovation`] as `update` does.
+    ///
+    /// The update is computed once, as `update` computes it (one $S$, one factorization),
+    /// and the gate judges the NIS it reports; a rejected update is undone from a copy of the
+    /// filter taken before it. An accepted measurement costs that copy (measured at
+    /// $n = 15$, $m = 6$: 0.3 % more instructions per predict and update, where computing
+    /// [`innovation`](Self::innovation) first would cost about 10 %), a rejected one a full update,
+    /// for a rarity.
+    ///
+    /// # Errors
+    /// As [`update`](Self::update) (checked first); then [`Error::Rejected`], with the NIS,
+    /// the threshold, $p$ and $M$, if the NIS exceeds the threshold. The filter is then
+    /// unchanged, to the bit.
+    pub fn update_gated<H, const M: usize>(
+        &mut self,
+        model: &H,
+        z: &SVector<T, M>,
+        gate: &crate::ChiSquareGate<M>,
+    ) -> Result<Innovation<T, M>, Error>
+    where
+        H: MeasurementJacobian<T, N, M> + ?Sized,
+    {
+        let lin = self.linearize(model, Some(z))?;
+        let prior = *self;
+        let innovation = self.commit_update(&lin)?;
+        if let Err(rejected) = gate.check(&innovation) {
+            *self = prior;
+            return Err(rejected);
+        }
+        Ok(innovation)
+    }
+
     /// The full result of updating with `z` — posterior, gain and innovation — without
     /// changing the filter: [`update`](Self::update) on a copy, with the gain of
     /// [`gain`](Self::gain).

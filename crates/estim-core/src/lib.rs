@@ -69,12 +69,14 @@ extern crate alloc;
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod chi2;
 mod covariance;
 mod discretize;
 mod ekf;
 mod error;
 mod estimate;
 mod expm;
+mod gate;
 mod kalman;
 pub mod linalg;
 mod model;
@@ -97,6 +99,7 @@ pub use ekf::ExtendedKalmanFilter;
 pub use error::{Error, Quantity};
 pub use estimate::Estimate;
 pub use expm::{BlockUpperTriangular, expm, expm_block_upper_triangular};
+pub use gate::ChiSquareGate;
 pub use kalman::{Innovation, KalmanFilter, Posterior, update_gaussian};
 pub use model::{
     Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
@@ -110,6 +113,7 @@ pub use smoother::{ForwardPass, rts_smooth};
 
 /// The items most users need, for a glob import: `use estim_core::prelude::*;`.
 pub mod prelude {
+    pub use crate::ChiSquareGate;
     pub use crate::{
         Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
         DiscreteNoise, DiscreteStep, Error, Estimate, Innovation, KalmanFilter, Lent,

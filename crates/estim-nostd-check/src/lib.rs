@@ -89,6 +89,36 @@ pub fn aided_ins(samples: &[(f32, Option<f32>)]) -> Result<f32, Error> {
     Ok(filter.solution().p)
 }
 
+/// [`track`] behind a χ² gate at 0.99 (its threshold computed without `std`): returns the
+/// final position and the number of measurements rejected as outliers.
+pub fn track_gated(zs: &[f32]) -> Result<(f32, usize), Error> {
+    let dt = 0.1_f32;
+    let process = (
+        DiscreteLinearSystem::new(SMatrix::<f32, 2, 2>::new(1.0, dt, 0.0, 1.0))?,
+        DiscreteNoise::new(SMatrix::<f32, 2, 2>::new(1e-4, 0.0, 0.0, 1e-3))?,
+    );
+    let sensor = LinearMeasurement::new(
+        SMatrix::<f32, 1, 2>::new(1.0, 0.0),
+        SMatrix::<f32, 1, 1>::new(0.25),
+    )?;
+    let gate = ChiSquareGate::<1>::new(0.99)?;
+    let mut kf = KalmanFilter::new(Estimate::new(
+        SVector::<f32, 2>::zeros(),
+        SMatrix::<f32, 2, 2>::identity(),
+    )?);
+    let mut rejected = 0;
+    for z in zs {
+        kf.predict(&process, dt)?;
+        if let Err(e) = kf.update_gated(&sensor, &SVector::<f32, 1>::new(*z), &gate) {
+            if !matches!(e, Error::Rejected { .. }) {
+                return Err(e);
+            }
+            rejected += 1;
+        }
+    }
+    Ok((kf.state()[0], rejected))
+}
+
 #[cfg(feature = "bare-metal")]
 #[panic_handler]
 fn panic(_info: &core::panic::PanicInfo<'_>) -> ! {
