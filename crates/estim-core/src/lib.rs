@@ -83,6 +83,7 @@ pub mod reference;
 mod scalar;
 #[cfg(feature = "serde")]
 mod serde_impls;
+pub mod sigma;
 mod smoother;
 
 pub use covariance::{
@@ -104,6 +105,7 @@ pub use model::{
     NoiseModel, ProcessModel, Step, SystemJacobian, SystemModel, TimeDomain,
 };
 pub use scalar::Real;
+pub use sigma::{Cubature, GaussHermite, SigmaPoints, Transformed, Unscented, unscented_transform};
 pub use smoother::{FilterRecord, rts_smooth_into, rts_step};
 #[cfg(feature = "alloc")]
 pub use smoother::{ForwardPass, rts_smooth};
