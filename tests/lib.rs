@@ -17,3 +17,4 @@ mod ins_1d;
 mod kalman;
 mod recorded_data;
 mod serde;
+mod sigma_point;

@@ -426,7 +426,7 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
         gate: &crate::ChiSquareGate<M>,
     ) -> Result<Innovation<T, M>, Error>
     where
-        H: MeasurementJacobian<T, N, M> + ?Sized,
+        H: MeasurementJacobian<T, N, M, X> + ?Sized,
     {
         let lin = self.linearize(model, Some(z))?;
         let prior = *self;

@@ -110,7 +110,11 @@ pub use model::{
     NoiseModel, ProcessModel, Step, SystemJacobian, SystemModel, TimeDomain,
 };
 pub use scalar::Real;
-pub use sigma::{Cubature, GaussHermite, SigmaPoints, Transformed, Unscented, unscented_transform};
+pub use sigma::{
+    Cubature, CubatureKalmanFilter, GaussHermite, GaussHermiteKalmanFilter, MeanIteration,
+    PointProcess, PredictedStep, SigmaPointFilter, SigmaPoints, Transformed, Unscented,
+    UnscentedKalmanFilter, unscented_transform,
+};
 pub use smoother::{FilterRecord, rts_smooth_into, rts_step};
 #[cfg(feature = "alloc")]
 pub use smoother::{ForwardPass, rts_smooth};

@@ -67,6 +67,7 @@
 //! ```
 
 mod cubature;
+mod filter;
 mod gauss_hermite;
 mod transform;
 mod unscented;
@@ -75,6 +76,10 @@ mod unscented;
 mod tests;
 
 pub use cubature::Cubature;
+pub use filter::{
+    CubatureKalmanFilter, GaussHermiteKalmanFilter, MeanIteration, PointProcess, PredictedStep,
+    SigmaPointFilter, UnscentedKalmanFilter,
+};
 pub use gauss_hermite::GaussHermite;
 pub use transform::{Transformed, unscented_transform};
 pub use unscented::Unscented;

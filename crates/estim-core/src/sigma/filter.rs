@@ -1,0 +1,509 @@
+//! The sigma-point filters (SPEC.md §7.1): one filter, the rule a parameter.
+
+use super::{Cubature, GaussHermite, SigmaPoints, Unscented, unscented_transform};
+use crate::covariance::CovarianceFactor;
+use crate::estimate::ensure_state_finite;
+use crate::linalg::{Ldlt, ensure_finite, ensure_noise_covariance, is_finite, symmetrize};
+use crate::{
+    ChiSquareGate, CholeskyFactor, Discrete, Error, Estimate, Innovation, Lent, Manifold,
+    MeasurementModel, NoiseModel, Quantity, Real, Step, SystemModel,
+};
+use nalgebra::{SMatrix, SVector};
+
+/// What a sigma-point predict consumes: the dynamics $f$ and the discrete process noise
+/// $Q_d$ of a step, and nothing else (no Jacobian).
+///
+/// Implemented for every pair `(S, Q)` of a discrete [`SystemModel`] and a discrete
+/// [`NoiseModel`], by value or by reference. Implement it directly for a process whose
+/// propagation can fail.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `N`: the state dimension (of the tangent space).
+/// - `X`: the state's type ([`Manifold`]; a vector by default).
+pub trait PointProcess<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>> {
+    /// $f(x)$ over `step`.
+    ///
+    /// # Errors
+    /// Whatever the model refuses.
+    fn propagate(&self, x: &X, step: Step<T>) -> Result<X, Error>;
+
+    /// $Q_d$ of `step` from the mean `x` (where a continuous model's noise is discretized
+    /// on its linearization; a discrete model ignores `x`), lent when stored.
+    ///
+    /// # Errors
+    /// Whatever the model refuses.
+    fn process_noise(&self, x: &X, step: Step<T>) -> Result<Lent<'_, SMatrix<T, N, N>>, Error>;
+}
+
+impl<T: Real, const N: usize, X: Manifold<T, N>, S, Q> PointProcess<T, N, X> for (S, Q)
+where
+    S: SystemModel<T, N, X, Domain = Discrete>,
+    Q: NoiseModel<T, N, Domain = Discrete>,
+{
+    #[inline]
+    fn propagate(&self, x: &X, step: Step<T>) -> Result<X, Error> {
+        Ok(self.0.dynamics(x, step))
+    }
+
+    #[inline]
+    fn process_noise(&self, _x: &X, step: Step<T>) -> Result<Lent<'_, SMatrix<T, N, N>>, Error> {
+        Ok(self.1.covariance(step))
+    }
+}
+
+impl<T: Real, const N: usize, X: Manifold<T, N>, P: PointProcess<T, N, X> + ?Sized>
+    PointProcess<T, N, X> for &P
+{
+    #[inline]
+    fn propagate(&self, x: &X, step: Step<T>) -> Result<X, Error> {
+        (**self).propagate(x, step)
+    }
+
+    #[inline]
+    fn process_noise(&self, x: &X, step: Step<T>) -> Result<Lent<'_, SMatrix<T, N, N>>, Error> {
+        (**self).process_noise(x, step)
+    }
+}
+
+/// How the mean of sigma points on a manifold is found (SPEC.md §7.2): iterate
+/// $m \leftarrow m \boxplus \sum_i W^m_i (Y_i \boxminus m)$ from $m = f(\hat x)$ until the
+/// step $\lVert \sum_i W^m_i (Y_i \boxminus m) \rVert_\infty$ is at most `tolerance`, at most
+/// `max_iterations` times. Vectors need one pass (the weighted sum is the mean).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeanIteration<T> {
+    max_iterations: usize,
+    tolerance: T,
+}
+
+impl<T: Real> MeanIteration<T> {
+    /// At most `max_iterations` passes, stopping once a step is at most `tolerance`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `max_iterations` 0 or a `tolerance` that is negative
+    /// or not finite.
+    pub fn new(max_iterations: usize, tolerance: T) -> Result<Self, Error> {
+        if max_iterations == 0 {
+            return Err(Error::InvalidParameter {
+                name: "max_iterations",
+                value: 0.0,
+                requirement: "at least 1",
+            });
+        }
+        if !is_finite(tolerance) || tolerance < T::zero() {
+            return Err(Error::InvalidParameter {
+                name: "tolerance",
+                value: tolerance.to_f64(),
+                requirement: "finite and >= 0",
+            });
+        }
+        Ok(Self {
+            max_iterations,
+            tolerance,
+        })
+    }
+
+    /// The most passes.
+    pub fn max_iterations(&self) -> usize {
+        self.max_iterations
+    }
+
+    /// The step below which the mean is taken as found.
+    pub fn tolerance(&self) -> T {
+        self.tolerance
+    }
+}
+
+impl<T: Real> Default for MeanIteration<T> {
+    /// 10 passes, tolerance $\sqrt{\varepsilon}$ of `T` (1.5e-8 in f64, 3.5e-4 in f32).
+    fn default() -> Self {
+        Self {
+            max_iterations: 10,
+            tolerance: T::default_epsilon().sqrt(),
+        }
+    }
+}
+
+/// What a sigma-point predict computed: the predicted estimate and the cross covariance of
+/// the states before and after, what the smoother of SPEC.md §7.1 needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PredictedStep<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>> {
+    /// $(m^-_{k+1}, P^-_{k+1})$.
+    pub predicted: Estimate<T, N, X>,
+    /// $C_{k+1} = \sum_i W^c_i\\, (X_i \boxminus m_k)(Y_i \boxminus m^-_{k+1})^\mathsf{T}$.
+    pub cross_covariance: SMatrix<T, N, N>,
+    /// The mean iterations taken (1 for vectors).
+    pub iterations: usize,
+}
+
+/// A sigma-point Kalman filter (SPEC.md §7.1): the unscented ([`Unscented`]), cubature
+/// ([`Cubature`]) or Gauss–Hermite ([`GaussHermite`]) filter by its rule `S`, on any
+/// [`PointProcess`] and [`MeasurementModel`] — no Jacobians.
+///
+/// With $P = L L^\mathsf{T}$ (the Cholesky factor the filter keeps, SPEC.md §6's
+/// [`CholeskyFactor`]) and the rule's unit points $\xi_i$ and weights:
+///
+/// - predict: $X_i = \hat x \boxplus L\xi_i$, $Y_i = f(X_i)$,
+///   $m^- = \bar Y$ (the weighted mean, iterated on a manifold: [`MeanIteration`]),
+///   $P^- = \sum_i W^c_i (Y_i \boxminus m^-)(\cdot)^\mathsf{T} + Q_d$;
+/// - update: $X_i = m^- \boxplus L^-\xi_i$, $Z_i = h(X_i)$, $\hat z = \sum_i W^m_i Z_i$,
+///   $S = \sum_i W^c_i (Z_i - \hat z)(\cdot)^\mathsf{T} + R$,
+///   $C = \sum_i W^c_i L^-\xi_i (Z_i - \hat z)^\mathsf{T}$, $K = C S^{-1}$,
+///   $\nu$ = the model's [`residual`](MeasurementModel::residual) of $z$ and $\hat z$,
+///   $\hat x^+ = m^- \boxplus K\nu$, $P^+ = P^- - K S K^\mathsf{T}$.
+///
+/// The moments are [`unscented_transform`]'s, one evaluation of the model per point. A
+/// vector state is the special case $\boxplus = +$, $\boxminus = -$; on a linear-Gaussian
+/// model every rule gives the Kalman filter's numbers.
+///
+/// Every step that returns `Ok` leaves a covariance proven positive definite by its
+/// Cholesky factorization (the factor the next step draws its points from); every failed
+/// step returns [`Error`] and leaves the filter bit-for-bit unchanged: non-finite inputs,
+/// $Q_d$ or $R$ not a covariance, a model value that is not finite, $S$ that cannot be
+/// factorized, $P^-$ or $P^+$ not positive definite (with a negative $W^c_0$, or when
+/// $P^- - KSK^\mathsf{T}$ cancels to rounding: the factored form is the robust choice there),
+/// a measurement outside a [`ChiSquareGate`]. Nothing allocates.
+///
+/// # Generic parameters
+/// - `T`: the scalar, `f64` or `f32`.
+/// - `N`: the state dimension (of the tangent space for a state on a manifold).
+/// - `S`: the rule, a [`SigmaPoints`].
+/// - `X`: the state's type, a [`Manifold`] of dimension `N` (a vector by default).
+#[derive(Debug, Clone, Copy)]
+pub struct SigmaPointFilter<
+    T: Real,
+    const N: usize,
+    S: SigmaPoints<T, N>,
+    X: Manifold<T, N> = SVector<T, N>,
+> {
+    rule: S,
+    state: X,
+    factor: CholeskyFactor<T, N>,
+    time: T,
+    mean_iteration: MeanIteration<T>,
+}
+
+/// The unscented Kalman filter: [`SigmaPointFilter`] with the scaled [`Unscented`] rule.
+pub type UnscentedKalmanFilter<T, const N: usize, X = SVector<T, N>> =
+    SigmaPointFilter<T, N, Unscented<T, N>, X>;
+
+/// The cubature Kalman filter (Arasaratnam & Haykin 2009): [`SigmaPointFilter`] with the
+/// [`Cubature`] rule.
+pub type CubatureKalmanFilter<T, const N: usize, X = SVector<T, N>> =
+    SigmaPointFilter<T, N, Cubature<T, N>, X>;
+
+/// The Gauss–Hermite Kalman filter (Ito & Xiong 2000): [`SigmaPointFilter`] with the
+/// [`GaussHermite`] product rule of a chosen order.
+pub type GaussHermiteKalmanFilter<T, const N: usize, X = SVector<T, N>> =
+    SigmaPointFilter<T, N, GaussHermite<T, N>, X>;
+
+impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>> PartialEq
+    for SigmaPointFilter<T, N, S, X>
+{
+    /// Two filters are equal when their states, covariance factors, times and mean
+    /// iterations are (the rules are not compared).
+    fn eq(&self, other: &Self) -> bool {
+        self.state == other.state
+            && self.factor == other.factor
+            && self.time == other.time
+            && self.mean_iteration == other.mean_iteration
+    }
+}
+
+impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
+    SigmaPointFilter<T, N, S, X>
+{
+    /// A filter with rule `rule` starting from the validated estimate $(\hat x_0, P_0)$ at
+    /// time 0.
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] if $P_0$ cannot be Cholesky-factored (singular to
+    /// working precision).
+    pub fn new(rule: S, initial: Estimate<T, N, X>) -> Result<Self, Error> {
+        Ok(Self {
+            rule,
+            state: initial.state,
+            factor: CholeskyFactor::from_covariance(&initial.covariance)?,
+            time: T::zero(),
+            mean_iteration: MeanIteration::default(),
+        })
+    }
+
+    /// The same filter with another [`MeanIteration`] (for states on a manifold).
+    pub fn with_mean_iteration(mut self, mean_iteration: MeanIteration<T>) -> Self {
+        self.mean_iteration = mean_iteration;
+        self
+    }
+
+    /// The rule.
+    pub fn rule(&self) -> &S {
+        &self.rule
+    }
+
+    /// The current estimate $(\hat x, P)$.
+    pub fn estimate(&self) -> Estimate<T, N, X> {
+        Estimate {
+            state: self.state,
+            covariance: self.factor.covariance(),
+        }
+    }
+
+    /// The current state estimate $\hat x$.
+    pub fn state(&self) -> &X {
+        &self.state
+    }
+
+    /// The current covariance $P = L L^\mathsf{T}$ (exactly symmetric).
+    pub fn covariance(&self) -> SMatrix<T, N, N> {
+        self.factor.covariance()
+    }
+
+    /// The Cholesky factor $L$ the sigma points are drawn with.
+    pub fn factor(&self) -> &CholeskyFactor<T, N> {
+        &self.factor
+    }
+
+    /// The standard deviations $\sigma_i = \sqrt{P_{ii}}$.
+    pub fn std_devs(&self) -> SVector<T, N> {
+        self.factor.variances().map(|v| v.sqrt())
+    }
+
+    /// The time of the current estimate.
+    pub fn time(&self) -> T {
+        self.time
+    }
+
+    /// Sets the time of the current estimate.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] if `t` is not finite; the filter is unchanged.
+    pub fn set_time(&mut self, t: T) -> Result<(), Error> {
+        Step::new(t, T::zero())?;
+        self.time = t;
+        Ok(())
+    }
+
+    /// Replaces the estimate.
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] if the covariance cannot be factored; the filter is
+    /// then unchanged.
+    pub fn set_estimate(&mut self, estimate: Estimate<T, N, X>) -> Result<(), Error> {
+        self.factor = CholeskyFactor::from_covariance(&estimate.covariance)?;
+        self.state = estimate.state;
+        Ok(())
+    }
+
+    /// Projects ahead over `dt` (SPEC.md §7.1 predict).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a negative or non-finite `dt`; any error of the
+    /// process; [`Error::NonFiniteResult`] for [`Quantity::State`] if $f$ is not finite at a
+    /// point or the moments overflow; [`Error::NonFinite`], [`Error::NegativeDiagonal`] or
+    /// [`Error::NotSymmetric`] for $Q_d$; [`Error::NotPositiveDefinite`] if $P^-$ is not
+    /// positive definite. The filter is then unchanged.
+    pub fn predict<P: PointProcess<T, N, X> + ?Sized>(
+        &mut self,
+        process: &P,
+        dt: T,
+    ) -> Result<PredictedStep<T, N, X>, Error> {
+        let step = Step::new(self.time, dt)?;
+        let end = self.time + dt;
+        if !is_finite(end) {
+            return Err(Error::NonFiniteResult {
+                quantity: Quantity::Time,
+            });
+        }
+        let x = self.state;
+        let q = process.process_noise(&x, step)?;
+        ensure_noise_covariance(&*q, Quantity::ProcessNoise)?;
+        let mut centre = process.propagate(&x, step)?;
+        ensure_result_finite(&centre)?;
+        let l = *self.factor.lower();
+        let vector = x.as_vector().is_some();
+        let mut iterations = 0;
+        let moments = loop {
+            iterations += 1;
+            // Y_i ⊟ m for the points X_i = x̂ ⊞ Lξ_i, as a function of Lξ_i; a model error
+            // at a point is kept and reported as it is.
+            let mut failure = None;
+            let moments = unscented_transform(
+                &self.rule,
+                &SVector::zeros(),
+                &l,
+                Quantity::State,
+                |delta: &SVector<T, N>| match process.propagate(&x.plus(delta), step) {
+                    Ok(y) => y.minus(&centre),
+                    Err(e) => {
+                        failure.get_or_insert(e);
+                        SVector::repeat(T::lit(f64::NAN))
+                    }
+                },
+            );
+            if let Some(e) = failure {
+                return Err(e);
+            }
+            let moments = moments?;
+            let next = centre.plus(&moments.mean);
+            ensure_result_finite(&next)?;
+            let step_size = moments.mean.amax();
+            centre = next;
+            if vector
+                || step_size <= self.mean_iteration.tolerance
+                || iterations >= self.mean_iteration.max_iterations
+            {
+                break moments;
+            }
+        };
+        let p = symmetrize(&(moments.covariance + *q));
+        ensure_finite(&p, Quantity::Covariance).map_err(|_| Error::NonFiniteResult {
+            quantity: Quantity::Covariance,
+        })?;
+        let factor = CholeskyFactor::from_covariance(&p)?;
+        self.state = centre;
+        self.factor = factor;
+        self.time = end;
+        Ok(PredictedStep {
+            predicted: Estimate {
+                state: centre,
+                covariance: p,
+            },
+            cross_covariance: moments.cross_covariance,
+            iterations,
+        })
+    }
+
+    /// The innovation of `z` against the current estimate, without updating: $\nu$, $S$
+    /// and the NIS, for gating before [`update`](Self::update).
+    ///
+    /// # Errors
+    /// As [`update`](Self::update), but for $P^+$.
+    pub fn innovation<H, const M: usize>(
+        &self,
+        model: &H,
+        z: &SVector<T, M>,
+    ) -> Result<Innovation<T, M>, Error>
+    where
+        H: MeasurementModel<T, N, M, X> + ?Sized,
+    {
+        Ok(self.prepare(model, z)?.innovation)
+    }
+
+    /// Incorporates measurement `z` (SPEC.md §7.1 update) and returns its [`Innovation`].
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] for a non-finite `z` or $R$ ([`Error::NegativeDiagonal`],
+    /// [`Error::NotSymmetric`] for $R$); [`Error::NonFiniteResult`] for
+    /// [`Quantity::PredictedMeasurement`] if $h$ is not finite at a point, for the NIS or
+    /// the state if they overflow; [`Error::NotPositiveDefinite`] when $S$ cannot be
+    /// factorized or $P^+$ is not positive definite. The filter is then unchanged.
+    pub fn update<H, const M: usize>(
+        &mut self,
+        model: &H,
+        z: &SVector<T, M>,
+    ) -> Result<Innovation<T, M>, Error>
+    where
+        H: MeasurementModel<T, N, M, X> + ?Sized,
+    {
+        let prepared = self.prepare(model, z)?;
+        self.commit(&prepared)
+    }
+
+    /// [`update`](Self::update) behind a χ² gate: `z` is incorporated only if its NIS is at
+    /// most the gate's threshold (the one gate of every filter, [`ChiSquareGate`]).
+    ///
+    /// # Errors
+    /// As [`update`](Self::update); then [`Error::Rejected`] if the NIS exceeds the
+    /// threshold. The filter is then unchanged.
+    pub fn update_gated<H, const M: usize>(
+        &mut self,
+        model: &H,
+        z: &SVector<T, M>,
+        gate: &ChiSquareGate<M>,
+    ) -> Result<Innovation<T, M>, Error>
+    where
+        H: MeasurementModel<T, N, M, X> + ?Sized,
+    {
+        let prepared = self.prepare(model, z)?;
+        gate.check(&prepared.innovation)?;
+        self.commit(&prepared)
+    }
+
+    /// The moments of a measurement, its innovation and the factorized $S$: every check of
+    /// an update but the last.
+    fn prepare<H, const M: usize>(
+        &self,
+        model: &H,
+        z: &SVector<T, M>,
+    ) -> Result<Prepared<T, N, M>, Error>
+    where
+        H: MeasurementModel<T, N, M, X> + ?Sized,
+    {
+        ensure_finite(z, Quantity::Measurement)?;
+        let r = model.noise_covariance();
+        ensure_noise_covariance(&*r, Quantity::MeasurementNoise)?;
+        let x = self.state;
+        let moments = unscented_transform(
+            &self.rule,
+            &SVector::zeros(),
+            self.factor.lower(),
+            Quantity::PredictedMeasurement,
+            |delta: &SVector<T, N>| model.measurement(&x.plus(delta)),
+        )?;
+        let s = symmetrize(&(moments.covariance + *r));
+        let residual = model.residual(z, &moments.mean);
+        ensure_finite(&residual, Quantity::Measurement).map_err(|_| Error::NonFiniteResult {
+            quantity: Quantity::Measurement,
+        })?;
+        let factor = Ldlt::new(&s, Quantity::InnovationCovariance)?;
+        let nis = factor.inverse_quadratic_form(&residual);
+        if !is_finite(nis) {
+            return Err(Error::NonFiniteResult {
+                quantity: Quantity::NormalizedInnovation,
+            });
+        }
+        let gain = factor.solve_right(&moments.cross_covariance);
+        Ok(Prepared {
+            innovation: Innovation {
+                residual,
+                covariance: s,
+                nis,
+            },
+            gain,
+        })
+    }
+
+    /// $\hat x^+ = m^- \boxplus K\nu$, $P^+ = P^- - K S K^\mathsf{T}$, committed only if both
+    /// are valid.
+    fn commit<const M: usize>(
+        &mut self,
+        prepared: &Prepared<T, N, M>,
+    ) -> Result<Innovation<T, M>, Error> {
+        let k = &prepared.gain;
+        let innovation = prepared.innovation;
+        let state = self.state.plus(&(k * innovation.residual));
+        ensure_result_finite(&state)?;
+        let p = symmetrize(&(self.factor.covariance() - k * innovation.covariance * k.transpose()));
+        ensure_finite(&p, Quantity::Covariance).map_err(|_| Error::NonFiniteResult {
+            quantity: Quantity::Covariance,
+        })?;
+        let factor = CholeskyFactor::from_covariance(&p)?;
+        self.state = state;
+        self.factor = factor;
+        Ok(innovation)
+    }
+}
+
+/// A measurement ready to be committed.
+struct Prepared<T: Real, const N: usize, const M: usize> {
+    innovation: Innovation<T, M>,
+    gain: SMatrix<T, N, M>,
+}
+
+/// [`Error::NonFiniteResult`] for the state unless `x` is finite.
+#[inline]
+fn ensure_result_finite<T: Real, const N: usize, X: Manifold<T, N>>(x: &X) -> Result<(), Error> {
+    ensure_state_finite(x, Quantity::State).map_err(|_| Error::NonFiniteResult {
+        quantity: Quantity::State,
+    })
+}

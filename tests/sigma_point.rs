@@ -1,0 +1,451 @@
+//! The sigma-point filters of SPEC.md §7.1 on the model traits: equal to the Kalman filter
+//! on linear-Gaussian models for every rule; states on a manifold (a unit quaternion) through
+//! the sigma-point and the Kalman filter alike; refusals that leave the filter unchanged.
+
+use estim::core::{
+    ChiSquareGate, Cubature, CubatureKalmanFilter, Discrete, DiscreteLinearSystem, DiscreteNoise,
+    Error, Estimate, GaussHermite, KalmanFilter, Lent, LinearMeasurement, Manifold,
+    MeasurementJacobian, MeasurementModel, NoiseModel, Quantity, SigmaPointFilter, SigmaPoints,
+    Step, SystemJacobian, SystemModel, Unscented, UnscentedKalmanFilter,
+};
+use nalgebra::{Matrix2x4, Matrix3, Matrix4, SMatrix, UnitQuaternion, Vector2, Vector3, Vector4};
+
+/// A linear process: the pair the filters predict with.
+type LinearProcess = (DiscreteLinearSystem<f64, 4>, DiscreteNoise<f64, 4>);
+
+/// A constant-velocity target in 2-D, (x, y, vx, vy), position measured.
+fn linear_model() -> (
+    LinearProcess,
+    LinearMeasurement<f64, 4, 2>,
+    Estimate<f64, 4>,
+) {
+    let dt: f64 = 0.5;
+    let phi = Matrix4::new(
+        1.0, 0.0, dt, 0.0, //
+        0.0, 1.0, 0.0, dt, //
+        0.0, 0.0, 1.0, 0.0, //
+        0.0, 0.0, 0.0, 1.0,
+    );
+    let q: f64 = 0.3;
+    let (a, b, c) = (q * dt.powi(3) / 3.0, q * dt.powi(2) / 2.0, q * dt);
+    let qd = Matrix4::new(
+        a, 0.0, b, 0.0, //
+        0.0, a, 0.0, b, //
+        b, 0.0, c, 0.0, //
+        0.0, b, 0.0, c,
+    );
+    // A measurement mixing the states (not a selector), with correlated noise.
+    let h = Matrix2x4::new(1.0, 0.2, 0.0, 0.0, -0.1, 1.0, 0.05, 0.0);
+    let r = nalgebra::Matrix2::new(4.0, 0.8, 0.8, 2.0);
+    let p0 = Matrix4::from_diagonal(&Vector4::new(100.0, 50.0, 4.0, 9.0));
+    (
+        (
+            DiscreteLinearSystem::new(phi).unwrap(),
+            DiscreteNoise::new(qd).unwrap(),
+        ),
+        LinearMeasurement::new(h, r).unwrap(),
+        Estimate::new(Vector4::new(1.0, -2.0, 0.5, 0.3), p0).unwrap(),
+    )
+}
+
+/// A seeded sequence of measurements (values only matter for being fixed).
+fn measurements(k: usize) -> Vector2<f64> {
+    let t = k as f64;
+    Vector2::new(
+        1.0 + 0.7 * t + (0.9 * t).sin() * 3.0,
+        -2.0 + 0.2 * t + (1.7 * t).cos() * 2.0,
+    )
+}
+
+fn relative_difference<const R: usize, const C: usize>(
+    a: &SMatrix<f64, R, C>,
+    b: &SMatrix<f64, R, C>,
+) -> f64 {
+    (a - b).amax() / b.amax().max(1e-300)
+}
+
+/// Runs a sigma-point filter beside the Kalman filter for 40 predict/update cycles and
+/// returns the largest relative difference of state and covariance.
+fn worst_against_kalman<S: SigmaPoints<f64, 4>>(rule: S) -> f64 {
+    let (process, sensor, initial) = linear_model();
+    let mut kf = KalmanFilter::new(initial);
+    let mut spf = SigmaPointFilter::new(rule, initial).unwrap();
+    let mut worst: f64 = 0.0;
+    for k in 0..40 {
+        kf.predict(&process, 0.5).unwrap();
+        spf.predict(&process, 0.5).unwrap();
+        let z = measurements(k);
+        let a = kf.update(&sensor, &z).unwrap();
+        let b = spf.update(&sensor, &z).unwrap();
+        worst = worst
+            .max(relative_difference(kf.state(), spf.state()))
+            .max(relative_difference(&kf.covariance(), &spf.covariance()))
+            .max((a.nis - b.nis).abs() / a.nis.max(1e-300));
+    }
+    worst
+}
+
+#[test]
+fn every_rule_equals_the_kalman_filter_on_a_linear_gaussian_model() {
+    let mut report = Vec::new();
+    for (alpha, beta, kappa) in [
+        (1.0, 0.0, -1.0), // classic: κ = 3 − n
+        (1.0, 2.0, 0.0),
+        (0.5, 2.0, 0.0),
+        (0.8, 0.0, 1.0),
+        (1.0, 2.0, 3.0),
+    ] {
+        let worst = worst_against_kalman(Unscented::<f64, 4>::new(alpha, beta, kappa).unwrap());
+        report.push(format!("UKF(α {alpha}, β {beta}, κ {kappa}) {worst:.1e}"));
+        assert!(worst < 1e-12, "{report:?}");
+    }
+    let worst = worst_against_kalman(Cubature::<f64, 4>::new());
+    report.push(format!("CKF {worst:.1e}"));
+    assert!(worst < 1e-12, "{report:?}");
+    for order in [2, 3, 4] {
+        let worst = worst_against_kalman(GaussHermite::<f64, 4>::new(order).unwrap());
+        report.push(format!("GH{order} {worst:.1e}"));
+        assert!(worst < 1e-12, "{report:?}");
+    }
+    // A small α: the rule is then a second difference with step α, whose rounding grows as
+    // ε/α² (the sigma module's docs): 1e-3 costs about six digits.
+    let worst = worst_against_kalman(Unscented::<f64, 4>::new(1e-3, 2.0, 0.0).unwrap());
+    report.push(format!("UKF(α 1e-3, β 2, κ 0) {worst:.1e}"));
+    assert!(worst < 1e-8, "{report:?}");
+    println!(
+        "largest relative difference from the Kalman filter: {}",
+        report.join(", ")
+    );
+}
+
+#[test]
+fn f32_filters_run_on_the_same_traits() {
+    let phi = nalgebra::Matrix2::new(1.0f32, 0.1, 0.0, 1.0);
+    let process = (
+        DiscreteLinearSystem::new(phi).unwrap(),
+        DiscreteNoise::new(nalgebra::Matrix2::new(1e-4f32, 0.0, 0.0, 1e-3)).unwrap(),
+    );
+    let sensor = LinearMeasurement::new(
+        nalgebra::Matrix1x2::new(1.0f32, 0.0),
+        nalgebra::Matrix1::new(0.25f32),
+    )
+    .unwrap();
+    let initial = Estimate::new(Vector2::new(0.0f32, 1.0), nalgebra::Matrix2::identity()).unwrap();
+    let mut kf = KalmanFilter::new(initial);
+    let mut ukf: UnscentedKalmanFilter<f32, 2> =
+        SigmaPointFilter::new(Unscented::classic(), initial).unwrap();
+    let mut ckf: CubatureKalmanFilter<f32, 2> =
+        SigmaPointFilter::new(Cubature::new(), initial).unwrap();
+    for k in 0..100 {
+        let z = nalgebra::Vector1::new(0.1 * k as f32);
+        kf.predict(&process, 0.1).unwrap();
+        ukf.predict(&process, 0.1).unwrap();
+        ckf.predict(&process, 0.1).unwrap();
+        kf.update(&sensor, &z).unwrap();
+        ukf.update(&sensor, &z).unwrap();
+        ckf.update(&sensor, &z).unwrap();
+    }
+    for f in [ukf.estimate(), ckf.estimate()] {
+        assert!(
+            (f.state() - kf.state()).amax() < 1e-4,
+            "{:?} {:?}",
+            f.state(),
+            kf.state()
+        );
+        assert!(relative_difference_f32(f.covariance(), &kf.covariance()) < 1e-3);
+    }
+}
+
+fn relative_difference_f32<const R: usize, const C: usize>(
+    a: &SMatrix<f32, R, C>,
+    b: &SMatrix<f32, R, C>,
+) -> f32 {
+    (a - b).amax() / b.amax()
+}
+
+// ---------------------------------------------------------------------------------------
+// A unit-quaternion attitude (SPEC.md §7.2): gyro-driven, a known body vector measured.
+
+/// q_{k+1} = q_k ⊗ Exp(ω dt), a constant body rate; its Jacobian on the right-perturbed
+/// chart is Exp(ω dt)ᵀ (the adjoint of the step's inverse).
+struct Gyro {
+    omega: Vector3<f64>,
+    dt: f64,
+}
+
+impl SystemModel<f64, 3, UnitQuaternion<f64>> for Gyro {
+    type Domain = Discrete;
+    fn dynamics(&self, q: &UnitQuaternion<f64>, _: Step<f64>) -> UnitQuaternion<f64> {
+        q * UnitQuaternion::from_scaled_axis(self.omega * self.dt)
+    }
+}
+
+impl SystemJacobian<f64, 3, UnitQuaternion<f64>> for Gyro {
+    fn jacobian(&self, _: &UnitQuaternion<f64>, _: Step<f64>) -> Lent<'_, Matrix3<f64>> {
+        UnitQuaternion::from_scaled_axis(self.omega * self.dt)
+            .to_rotation_matrix()
+            .matrix()
+            .transpose()
+            .into()
+    }
+}
+
+/// A reference direction (gravity, say) seen in the body frame: h(q) = Rᵀ(q) g.
+struct Direction {
+    reference: Vector3<f64>,
+    r: Matrix3<f64>,
+}
+
+impl MeasurementModel<f64, 3, 3, UnitQuaternion<f64>> for Direction {
+    fn measurement(&self, q: &UnitQuaternion<f64>) -> Vector3<f64> {
+        q.inverse_transform_vector(&self.reference)
+    }
+    fn noise_covariance(&self) -> Lent<'_, Matrix3<f64>> {
+        Lent::Borrowed(&self.r)
+    }
+}
+
+impl MeasurementJacobian<f64, 3, 3, UnitQuaternion<f64>> for Direction {
+    /// h(q ⊗ Exp(δ)) = Exp(δ)ᵀ Rᵀ g ≈ Rᵀg + [Rᵀg]× δ.
+    fn jacobian(&self, q: &UnitQuaternion<f64>) -> Lent<'_, Matrix3<f64>> {
+        q.inverse_transform_vector(&self.reference)
+            .cross_matrix()
+            .into()
+    }
+}
+
+struct GyroNoise(Matrix3<f64>);
+impl NoiseModel<f64, 3> for GyroNoise {
+    type Domain = Discrete;
+    fn covariance(&self, _: Step<f64>) -> Lent<'_, Matrix3<f64>> {
+        Lent::Borrowed(&self.0)
+    }
+}
+
+#[test]
+fn a_quaternion_state_runs_through_the_sigma_point_and_the_kalman_filter_alike() {
+    let truth0 = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0);
+    let omega = Vector3::new(0.02, -0.01, 0.05);
+    let dt = 0.1;
+    let process = (Gyro { omega, dt }, GyroNoise(Matrix3::identity() * 1e-10));
+    let gravity = Direction {
+        reference: Vector3::new(0.0, 0.0, 9.81),
+        r: Matrix3::identity() * 1e-6,
+    };
+    let north = Direction {
+        reference: Vector3::new(0.5, 0.0, 0.3),
+        r: Matrix3::identity() * 1e-6,
+    };
+    // Small initial errors: the EKF and the UKF agree to first order (the UKF's points are
+    // σ√3 apart, so they differ by O(σ²)).
+    let error0 = Vector3::new(2e-3, -1e-3, 3e-3);
+    let estimate0 = truth0.plus(&error0);
+    let p0 = Matrix3::identity() * 1e-5;
+    let initial = Estimate::new(estimate0, p0).unwrap();
+    // NEES of the initial error with the initial covariance: eᵀP⁻¹e.
+    let nees: f64 = initial.nees(&truth0).unwrap();
+    assert!(
+        (nees - error0.norm_squared() / 1e-5).abs() < 1e-9 * nees,
+        "{nees}"
+    );
+
+    let mut ekf = KalmanFilter::new(initial);
+    let mut ukf = SigmaPointFilter::new(Unscented::<f64, 3>::classic(), initial).unwrap();
+    let mut truth = truth0;
+    let mut worst_difference: f64 = 0.0;
+    for k in 0..50 {
+        truth *= UnitQuaternion::from_scaled_axis(omega * dt);
+        ekf.predict(&process, dt).unwrap();
+        let step = ukf.predict(&process, dt).unwrap();
+        assert!(step.iterations <= 4, "mean iterations {}", step.iterations);
+        let sensor = if k % 2 == 0 { &gravity } else { &north };
+        let z = sensor.measurement(&truth); // noise-free: the filters must converge to truth
+        ekf.update(sensor, &z).unwrap();
+        ukf.update(sensor, &z).unwrap();
+        worst_difference = worst_difference.max(ukf.state().minus(ekf.state()).norm());
+        // Both states stay unit quaternions.
+        assert!((ekf.state().norm() - 1.0).abs() < 1e-12);
+        assert!((ukf.state().norm() - 1.0).abs() < 1e-12);
+    }
+    let (e_ekf, e_ukf) = (
+        ekf.state().minus(&truth).norm(),
+        ukf.state().minus(&truth).norm(),
+    );
+    println!(
+        "attitude error after 50 steps: EKF {e_ekf:.2e} rad, UKF {e_ukf:.2e} rad (initial {:.2e}); \
+         largest EKF–UKF difference {worst_difference:.2e} rad",
+        error0.norm()
+    );
+    // Noise-free fixes of two directions observe every axis: the error falls well below
+    // the initial one, and inside the filters' own 3σ (NEES below χ²₃'s 0.999 quantile).
+    assert!(e_ekf < 0.05 * error0.norm() && e_ukf < 0.05 * error0.norm());
+    for nees in [
+        ekf.estimate().nees(&truth).unwrap(),
+        ukf.estimate().nees(&truth).unwrap(),
+    ] {
+        assert!(nees < 16.27, "NEES {nees}");
+    }
+    assert!(worst_difference < 1e-6, "{worst_difference}");
+    // The covariances agree too, and are 3 × 3 on the tangent space.
+    assert!(relative_difference(&ukf.covariance(), &ekf.covariance()) < 1e-3);
+}
+
+#[test]
+fn refused_steps_leave_the_filter_unchanged() {
+    let (process, sensor, initial) = linear_model();
+    let mut ukf = SigmaPointFilter::new(Unscented::<f64, 4>::classic(), initial).unwrap();
+    ukf.predict(&process, 0.5).unwrap();
+    let before = ukf;
+
+    // A non-finite measurement.
+    let e = ukf
+        .update(&sensor, &Vector2::new(f64::NAN, 0.0))
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            Error::NonFinite {
+                quantity: Quantity::Measurement,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(ukf, before);
+
+    // A negative dt.
+    assert!(matches!(
+        ukf.predict(&process, -1.0),
+        Err(Error::InvalidParameter { .. })
+    ));
+    assert_eq!(ukf, before);
+
+    // A process whose f is not finite at a sigma point.
+    struct Blows;
+    impl SystemModel<f64, 4> for Blows {
+        type Domain = Discrete;
+        fn dynamics(&self, x: &Vector4<f64>, _: Step<f64>) -> Vector4<f64> {
+            x.map(|v| if v > 5.0 { f64::INFINITY } else { v })
+        }
+    }
+    let e = ukf.predict(&(Blows, process.1), 0.5).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            Error::NonFiniteResult {
+                quantity: Quantity::State
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(ukf, before);
+
+    // An indefinite Q_d.
+    struct Minus(Matrix4<f64>);
+    impl NoiseModel<f64, 4> for Minus {
+        type Domain = Discrete;
+        fn covariance(&self, _: Step<f64>) -> Lent<'_, Matrix4<f64>> {
+            Lent::Borrowed(&self.0)
+        }
+    }
+    let e = ukf
+        .predict(&(process.0, Minus(Matrix4::identity() * -10.0)), 0.5)
+        .unwrap_err();
+    assert!(matches!(e, Error::NegativeDiagonal { .. }), "{e:?}");
+    assert_eq!(ukf, before);
+
+    // A measurement at 10σ behind a χ² gate: rejected, nothing changed; the same
+    // measurement ungated is taken.
+    let gate = ChiSquareGate::<2>::new(0.99).unwrap();
+    let innovation = ukf.innovation(&sensor, &Vector2::zeros()).unwrap();
+    let far =
+        sensor.measurement(ukf.state()) + innovation.covariance.map(f64::sqrt).diagonal() * 10.0;
+    let e = ukf.update_gated(&sensor, &far, &gate).unwrap_err();
+    assert!(matches!(e, Error::Rejected { .. }), "{e:?}");
+    assert_eq!(ukf, before);
+    let accepted = ukf.update(&sensor, &far).unwrap();
+    assert!(accepted.nis > gate.threshold());
+}
+
+#[test]
+fn a_negative_centre_weight_that_breaks_definiteness_is_refused_not_absorbed() {
+    // α = 1e-2, β = 0 makes W_c0 ≈ −1e4: with a strongly nonlinear f the weighted sum is
+    // indefinite.
+    struct Cubic;
+    impl SystemModel<f64, 2> for Cubic {
+        type Domain = Discrete;
+        fn dynamics(&self, x: &Vector2<f64>, _: Step<f64>) -> Vector2<f64> {
+            Vector2::new(x[0].powi(3), x[1] + x[0] * x[0] * x[0] * x[0])
+        }
+    }
+    let q = DiscreteNoise::new(nalgebra::Matrix2::identity() * 1e-12).unwrap();
+    let initial =
+        Estimate::new(Vector2::new(0.0, 0.0), nalgebra::Matrix2::identity() * 4.0).unwrap();
+    let mut ukf =
+        SigmaPointFilter::new(Unscented::<f64, 2>::new(0.01, 0.0, 0.0).unwrap(), initial).unwrap();
+    let before = ukf;
+    match ukf.predict(&(Cubic, q), 1.0) {
+        Err(Error::NotPositiveDefinite { .. }) => assert_eq!(ukf, before),
+        other => {
+            // If it was accepted, the covariance must be a covariance.
+            let p = ukf.covariance();
+            assert!(nalgebra::Cholesky::new(p).is_some(), "{other:?} {p}");
+        }
+    }
+}
+
+#[test]
+fn the_mean_iteration_and_rules_refuse_nonsense() {
+    use estim::core::MeanIteration;
+    assert!(matches!(
+        MeanIteration::<f64>::new(0, 1e-9),
+        Err(Error::InvalidParameter {
+            name: "max_iterations",
+            ..
+        })
+    ));
+    assert!(matches!(
+        MeanIteration::<f64>::new(3, -1.0),
+        Err(Error::InvalidParameter {
+            name: "tolerance",
+            ..
+        })
+    ));
+    assert!(matches!(
+        MeanIteration::<f64>::new(3, f64::NAN),
+        Err(Error::InvalidParameter {
+            name: "tolerance",
+            ..
+        })
+    ));
+}
+
+/// The quaternion's own Jacobian agrees with finite differences of the chart (what the EKF
+/// above relies on).
+#[test]
+fn the_attitude_models_jacobians_match_finite_differences() {
+    let q = UnitQuaternion::from_euler_angles(0.4, 0.1, -0.7);
+    let sensor = Direction {
+        reference: Vector3::new(0.2, -0.4, 9.8),
+        r: Matrix3::identity(),
+    };
+    let gyro = Gyro {
+        omega: Vector3::new(0.3, -0.2, 0.5),
+        dt: 0.1,
+    };
+    let step = Step::new(0.0, 0.1).unwrap();
+    let h = sensor.jacobian(&q).into_owned();
+    let phi = gyro.jacobian(&q, step).into_owned();
+    let eps = 1e-6;
+    for j in 0..3 {
+        let mut d = Vector3::zeros();
+        d[j] = eps;
+        let dh = (sensor.measurement(&q.plus(&d)) - sensor.measurement(&q.plus(&-d))) / (2.0 * eps);
+        assert!((dh - h.column(j)).amax() < 1e-7, "H column {j}");
+        let f0 = gyro.dynamics(&q, step);
+        let df = (gyro.dynamics(&q.plus(&d), step).minus(&f0)
+            - gyro.dynamics(&q.plus(&-d), step).minus(&f0))
+            / (2.0 * eps);
+        assert!((df - phi.column(j)).amax() < 1e-7, "Φ column {j}");
+    }
+}
