@@ -61,7 +61,7 @@ fn run(seed: u64, pendulum: &Pendulum<f64>, sensor: &PendulumSensor<f64>) -> Res
             .discrete_step(&truth, Step::new(0.0, DT)?)?
             .process_noise;
         let l = q_d.cholesky().ok_or("Q_d not positive definite")?.l();
-        truth = pendulum.rk4(&truth, DT) + l * Vector2::new(normal(), normal());
+        truth = pendulum.rk4(&truth, DT)? + l * Vector2::new(normal(), normal());
         pass.predict(pendulum, DT)?;
         pass.update(
             sensor,

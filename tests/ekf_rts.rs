@@ -269,7 +269,7 @@ fn ekf_is_consistent_on_the_pendulum_and_rts_improves_it() {
             let step = Step::new(0.0, dt).unwrap();
             let q_d = pendulum.discrete_step(&truth, step).unwrap().process_noise;
             let lq = q_d.cholesky().unwrap().l();
-            truth = pendulum.rk4(&truth, dt) + lq * Vector2::new(normal(), normal());
+            truth = pendulum.rk4(&truth, dt).unwrap() + lq * Vector2::new(normal(), normal());
             truths.push(truth);
             pass.predict(&pendulum, dt).unwrap();
             let z = sensor.measurement(&truth) + Vector1::new(0.02 * normal());

@@ -14,6 +14,7 @@ mod covariance_reference_data;
 mod discretize;
 mod ekf_rts;
 mod ins_1d;
+mod integrate;
 mod kalman;
 mod recorded_data;
 mod serde;

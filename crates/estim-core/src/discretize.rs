@@ -1,16 +1,22 @@
 //! Discretization of continuous-time models, $(F, G, Q, dt) \to (\Phi, Q_d)$ (SPEC.md §2):
 //! the [`Discretizer`] trait, its three methods and the run-time [`Method`], and the
-//! process models built from them.
+//! process models built from them. The mean of a nonlinear model is integrated
+//! (SPEC.md §7.3, [`rk4`](crate::rk4)).
 
 use crate::expm::{BlockUpperTriangular, expm_block_upper_triangular, max_theta};
+use crate::integrate::{Integration, LinearizationPoint, rk4};
 use crate::linalg::{ensure_finite, ensure_finite_result, ensure_noise_covariance, symmetrize};
 use crate::{
-    Continuous, DiscreteStep, Error, NoiseModel, ProcessModel, Quantity, Real, Step, SystemJacobian,
+    Continuous, DiscreteStep, Error, Lent, NoiseModel, ProcessModel, Quantity, Real, Step,
+    SystemJacobian,
 };
 use nalgebra::{SMatrix, SVector};
 
-/// Turns a continuous model $(F, W = G Q G^\mathsf{T})$ and a step into the discrete step
-/// $(\Phi \hat x, \Phi, Q_d)$ (SPEC.md §2).
+/// $(\Phi, Q_d)$: a transition matrix and a discrete process-noise covariance.
+type Pair<T, const N: usize> = (SMatrix<T, N, N>, SMatrix<T, N, N>);
+
+/// Turns a continuous model $(f, F, W = G Q G^\mathsf{T})$ and a step into the discrete step
+/// $(\hat x^-, \Phi, Q_d)$ (SPEC.md §2, §7.3).
 ///
 /// A continuous model $\dot x = F x + G w$, $E\\{w(t)w(\tau)^\mathsf{T}\\} = Q\\,\delta(t-\tau)$
 /// (SPEC.md §1 \[1\]), is a [`SystemJacobian`] and a [`NoiseModel`] in the [`Continuous`] domain:
@@ -34,24 +40,77 @@ use nalgebra::{SMatrix, SVector};
 /// - [`Discretized`] computes $\Phi$ and $Q_d$ once for a fixed `dt` and reuses them
 ///   (time-invariant models at a constant rate).
 ///
-/// Continuous models are treated as linear(ized) here: $F$ is the Jacobian at the current
-/// estimate and the mean is propagated as $\Phi \hat x$, not by integrating a nonlinear
-/// $f(x, t)$. Every $Q_d$ is returned exactly symmetric.
+/// The mean ([`discretize`](Discretizer::discretize), SPEC.md §7.3):
+/// - a **linear** model, one that lends its Jacobian ([`Lent::Borrowed`], as
+///   [`ContinuousLinearSystem`](crate::ContinuousLinearSystem) does: a constant $F$), is
+///   propagated as $\hat x^- = \Phi\hat x$, with $\Phi$ linearized at $\hat x$; its
+///   [`dynamics`](crate::SystemModel::dynamics) is never called;
+/// - a **nonlinear** model, one whose Jacobian is computed at $x$ ([`Lent::Owned`]), has its
+///   mean integrated: $\hat x^-$ is the solution of $\dot x = f(x, t)$ over
+///   $[t, t + dt]$ from $\hat x$ by the classical Runge–Kutta method ([`rk4`](crate::rk4)),
+///   in the substeps of the discretizer's [`Integration`] (by default as many as make
+///   $\lVert F\rVert_\infty\\, dt_{sub} \le 0.1$, $F$ at $(\hat x, t)$), and $\Phi$, $Q_d$
+///   are the discretizer's on the Jacobian at the
+///   [`LinearizationPoint`](crate::LinearizationPoint) (by default
+///   $\tfrac12(\hat x + \hat x^-)$).
+///
+/// Which of the two a model is, is read from its Jacobian at the start of each step,
+/// $(\hat x, t)$: lending a Jacobian declares it constant, so a model that lends one must
+/// have $f(x, t) = F x$. Every $Q_d$ is returned exactly symmetric.
 ///
 /// Each method evaluates $F(t)$ and $W(t)$ where its documentation says; a time-invariant
 /// model gives the same result wherever it is evaluated.
 ///
+/// # Implementing
+/// A discretizer implements [`linearized`](Self::linearized), its $(\Phi, Q_d)$; the
+/// integration of the mean and the choice between the two cases are
+/// [`discretize`](Self::discretize)'s, provided, and the same for every discretizer.
+///
 /// # Generic parameters
 /// - `T`: the scalar.
 pub trait Discretizer<T: Real> {
-    /// $(\Phi \hat x, \Phi, Q_d)$ over `step`, with $F$ the system's Jacobian at `x` and $W$
-    /// the noise intensity. $Q_d$ is exactly symmetric.
+    /// $(\Phi, Q_d)$ over `step`, with $F$ the system's Jacobian at `x` (the linearization
+    /// point) and $W$ the noise intensity, each evaluated at the times the method documents.
+    /// $Q_d$ is exactly symmetric.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for a `step` with a negative or non-finite `dt` (or a
     /// non-finite `t`); [`Error::NonFinite`] if the model returns a non-finite $F$
     /// ([`Quantity::TransitionMatrix`]) or $W$ ([`Quantity::ProcessNoise`]);
-    /// [`Error::NonFiniteResult`] if $\Phi$, $Q_d$ or $\Phi\hat x$ overflows.
+    /// [`Error::NonFiniteResult`] if $\Phi$ or $Q_d$ overflows.
+    fn linearized<S, Q, const N: usize>(
+        &self,
+        system: &S,
+        noise: &Q,
+        x: &SVector<T, N>,
+        step: Step<T>,
+    ) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error>
+    where
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
+        Q: NoiseModel<T, N, Domain = Continuous> + ?Sized;
+
+    /// How the mean of a nonlinear model is integrated: [`Integration::default`] (SPEC.md
+    /// §7.3) unless set with [`with_integration`](Self::with_integration).
+    #[inline]
+    fn integration(&self) -> Integration<T> {
+        Integration::default()
+    }
+
+    /// $(\hat x^-, \Phi, Q_d)$ over `step` from the estimate `x`: $\hat x^- = \Phi x$ for a
+    /// model that lends its Jacobian, the [`rk4`](crate::rk4) solution of
+    /// $\dot x = f(x, t)$ otherwise, with $\Phi$, $Q_d$ from
+    /// [`linearized`](Self::linearized) at `x` or at the
+    /// [`integration`](Self::integration)'s linearization point (see the trait's
+    /// documentation). $Q_d$ is exactly symmetric.
+    ///
+    /// # Errors
+    /// As [`linearized`](Self::linearized); [`Error::NonFinite`] for a non-finite Jacobian
+    /// at the start of the step ([`Quantity::TransitionMatrix`]); [`Error::InvalidParameter`]
+    /// naming `dt` for a step that would need more than
+    /// [`Integration::MAX_SUBSTEPS`] substeps; [`Error::NonFiniteResult`] if the mean
+    /// overflows ([`Quantity::State`]: $\Phi\hat x$, or an $f$ that overflows or returns NaN
+    /// along the integration).
+    #[inline]
     fn discretize<S, Q, const N: usize>(
         &self,
         system: &S,
@@ -61,10 +120,98 @@ pub trait Discretizer<T: Real> {
     ) -> Result<DiscreteStep<'static, T, N>, Error>
     where
         S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
-        Q: NoiseModel<T, N, Domain = Continuous> + ?Sized;
+        Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
+    {
+        propagate(self, system, noise, x, step)
+    }
+
+    /// This discretizer with the integration settings `integration` for nonlinear models
+    /// (linear models are unaffected).
+    ///
+    /// ```
+    /// use estim_core::{Discretizer, Integration, LinearizationPoint, VanLoan};
+    ///
+    /// # fn main() -> Result<(), estim_core::Error> {
+    /// let at_start = Integration::<f64>::fixed(4)?.linearized_at(LinearizationPoint::Start);
+    /// let method = VanLoan.with_integration(at_start);
+    /// assert_eq!(method.integration(), at_start);
+    /// # let _: &VanLoan = method.method();
+    /// # Ok(()) }
+    /// ```
+    #[inline]
+    fn with_integration(self, integration: Integration<T>) -> WithIntegration<Self, T>
+    where
+        Self: Sized,
+    {
+        WithIntegration {
+            method: self,
+            integration,
+        }
+    }
+}
+
+/// [`Discretizer::discretize`], one mechanism for every discretizer (SPEC.md §7.3).
+#[inline]
+fn propagate<T, D, S, Q, const N: usize>(
+    method: &D,
+    system: &S,
+    noise: &Q,
+    x: &SVector<T, N>,
+    step: Step<T>,
+) -> Result<DiscreteStep<'static, T, N>, Error>
+where
+    T: Real,
+    D: Discretizer<T> + ?Sized,
+    S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
+    Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
+{
+    let step = checked(step)?;
+    let start = match system.jacobian(x, step) {
+        Lent::Owned(f) => f,
+        // A lent Jacobian is a constant F: f(x) = F x, and the mean is Φ x̂ as it always was.
+        Lent::Borrowed(_) => {
+            let (phi, q_d) = method.linearized(system, noise, x, step)?;
+            let state = phi * x;
+            ensure_finite_result(&state, Quantity::State)?;
+            return Ok(DiscreteStep::new(state, phi, q_d));
+        }
+    };
+    ensure_finite(&start, Quantity::TransitionMatrix)?;
+    let integration = method.integration();
+    let substeps = integration.substep_count(&start, step.dt)?;
+    let state = rk4(system, x, step, substeps)?;
+    let (phi, q_d) = match integration.linearization_point() {
+        LinearizationPoint::Start => method.linearized(system, noise, x, step)?,
+        LinearizationPoint::Midpoint => {
+            // ½x + ½x⁻ rather than ½(x + x⁻): no overflow of the sum of two finite states.
+            let half = T::lit(0.5);
+            method.linearized(system, noise, &(x * half + state * half), step)?
+        }
+    };
+    Ok(DiscreteStep::new(state, phi, q_d))
 }
 
 impl<T: Real, D: Discretizer<T>> Discretizer<T> for &D {
+    #[inline]
+    fn linearized<S, Q, const N: usize>(
+        &self,
+        system: &S,
+        noise: &Q,
+        x: &SVector<T, N>,
+        step: Step<T>,
+    ) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error>
+    where
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
+        Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
+    {
+        (**self).linearized(system, noise, x, step)
+    }
+
+    #[inline]
+    fn integration(&self) -> Integration<T> {
+        (**self).integration()
+    }
+
     #[inline]
     fn discretize<S, Q, const N: usize>(
         &self,
@@ -78,6 +225,48 @@ impl<T: Real, D: Discretizer<T>> Discretizer<T> for &D {
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
     {
         (**self).discretize(system, noise, x, step)
+    }
+}
+
+/// A discretizer `D` with its own [`Integration`] settings for nonlinear models (SPEC.md
+/// §7.3), made by [`Discretizer::with_integration`]: $\Phi$ and $Q_d$ are `D`'s, the mean
+/// is integrated as the settings say. For linear models it is `D` itself.
+///
+/// # Generic parameters
+/// - `D`: the [`Discretizer`].
+/// - `T`: the scalar.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WithIntegration<D, T> {
+    method: D,
+    integration: Integration<T>,
+}
+
+impl<D, T> WithIntegration<D, T> {
+    /// The discretizer whose $(\Phi, Q_d)$ are used.
+    pub fn method(&self) -> &D {
+        &self.method
+    }
+}
+
+impl<T: Real, D: Discretizer<T>> Discretizer<T> for WithIntegration<D, T> {
+    #[inline]
+    fn linearized<S, Q, const N: usize>(
+        &self,
+        system: &S,
+        noise: &Q,
+        x: &SVector<T, N>,
+        step: Step<T>,
+    ) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error>
+    where
+        S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
+        Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
+    {
+        self.method.linearized(system, noise, x, step)
+    }
+
+    #[inline]
+    fn integration(&self) -> Integration<T> {
+        self.integration
     }
 }
 
@@ -118,21 +307,6 @@ where
     Ok(w)
 }
 
-/// Symmetrizes $Q_d$, checks the results and propagates the mean as $\Phi x$.
-#[inline]
-fn finish<T: Real, const N: usize>(
-    x: &SVector<T, N>,
-    phi: SMatrix<T, N, N>,
-    q_d: &SMatrix<T, N, N>,
-) -> Result<DiscreteStep<'static, T, N>, Error> {
-    ensure_finite_result(&phi, Quantity::TransitionMatrix)?;
-    let q_d = symmetrize(q_d);
-    ensure_finite_result(&q_d, Quantity::ProcessNoise)?;
-    let state = phi * x;
-    ensure_finite_result(&state, Quantity::State)?;
-    Ok(DiscreteStep::new(state, phi, q_d))
-}
-
 /// The first-order (Euler) discretization (SPEC.md §2, the notes' \[3\], \[27\]):
 ///
 /// $$\Phi = I + \bar F\\,dt,\qquad Q_d = \bar W\\,dt,\qquad
@@ -149,13 +323,13 @@ fn finish<T: Real, const N: usize>(
 pub struct FirstOrder;
 
 impl<T: Real> Discretizer<T> for FirstOrder {
-    fn discretize<S, Q, const N: usize>(
+    fn linearized<S, Q, const N: usize>(
         &self,
         system: &S,
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<'static, T, N>, Error>
+    ) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error>
     where
         S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
@@ -166,7 +340,7 @@ impl<T: Real> Discretizer<T> for FirstOrder {
         let f = system_matrix(system, x, step, mid)?;
         let w = intensity(noise, step, mid)?;
         let (phi, q_d) = euler(&f, &w, dt);
-        finish(x, phi, &q_d)
+        finished_matrices(phi, &q_d)
     }
 }
 
@@ -190,13 +364,13 @@ impl<T: Real> Discretizer<T> for FirstOrder {
 pub struct Trapezoid;
 
 impl<T: Real> Discretizer<T> for Trapezoid {
-    fn discretize<S, Q, const N: usize>(
+    fn linearized<S, Q, const N: usize>(
         &self,
         system: &S,
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<'static, T, N>, Error>
+    ) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error>
     where
         S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
@@ -209,7 +383,7 @@ impl<T: Real> Discretizer<T> for Trapezoid {
         let w0 = intensity(noise, step, t0)?;
         let w1 = intensity(noise, step, t1)?;
         let (phi, q_d) = trapezoid_rule(&f, &w0, &w1, dt);
-        finish(x, phi, &q_d)
+        finished_matrices(phi, &q_d)
     }
 }
 
@@ -242,13 +416,13 @@ impl<T: Real> Discretizer<T> for Trapezoid {
 pub struct VanLoan;
 
 impl<T: Real> Discretizer<T> for VanLoan {
-    fn discretize<S, Q, const N: usize>(
+    fn linearized<S, Q, const N: usize>(
         &self,
         system: &S,
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<'static, T, N>, Error>
+    ) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error>
     where
         S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
@@ -259,7 +433,7 @@ impl<T: Real> Discretizer<T> for VanLoan {
         let f = system_matrix(system, x, step, mid)?;
         let w = intensity(noise, step, mid)?;
         let (phi, q_d) = van_loan_unchecked(&f, &w, dt)?;
-        finish(x, phi, &q_d)
+        finished_matrices(phi, &q_d)
     }
 }
 
@@ -298,11 +472,12 @@ fn checked_matrices<T: Real, const N: usize>(
     ensure_noise_covariance(w, Quantity::ProcessNoise)
 }
 
-/// The checked end of the matrix-level discretizers: $Q_d$ symmetrized, both finite.
+/// The checked end of every discretizer: $Q_d$ symmetrized, both finite.
+#[inline]
 fn finished_matrices<T: Real, const N: usize>(
     phi: SMatrix<T, N, N>,
     q_d: &SMatrix<T, N, N>,
-) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error> {
+) -> Result<Pair<T, N>, Error> {
     ensure_finite_result(&phi, Quantity::TransitionMatrix)?;
     let q_d = symmetrize(q_d);
     ensure_finite_result(&q_d, Quantity::ProcessNoise)?;
@@ -501,29 +676,30 @@ impl From<VanLoan> for Method {
 
 impl<T: Real> Discretizer<T> for Method {
     #[inline]
-    fn discretize<S, Q, const N: usize>(
+    fn linearized<S, Q, const N: usize>(
         &self,
         system: &S,
         noise: &Q,
         x: &SVector<T, N>,
         step: Step<T>,
-    ) -> Result<DiscreteStep<'static, T, N>, Error>
+    ) -> Result<(SMatrix<T, N, N>, SMatrix<T, N, N>), Error>
     where
         S: SystemJacobian<T, N, Domain = Continuous> + ?Sized,
         Q: NoiseModel<T, N, Domain = Continuous> + ?Sized,
     {
         match self {
-            Method::FirstOrder => FirstOrder.discretize(system, noise, x, step),
-            Method::Trapezoid => Trapezoid.discretize(system, noise, x, step),
-            Method::VanLoan => VanLoan.discretize(system, noise, x, step),
+            Method::FirstOrder => FirstOrder.linearized(system, noise, x, step),
+            Method::Trapezoid => Trapezoid.linearized(system, noise, x, step),
+            Method::VanLoan => VanLoan.linearized(system, noise, x, step),
         }
     }
 }
 
 /// A continuous model and a discretizer, as one [`ProcessModel`] that discretizes at every
-/// predict (SPEC.md §2): $(\Phi\hat x, \Phi, Q_d)$ for the step's own `t` and `dt`, so the
-/// time step may vary and the model may be time-varying. For a constant `dt`, use
-/// [`Discretized`] to compute $\Phi$ and $Q_d$ once.
+/// predict (SPEC.md §2, §7.3): [`Discretizer::discretize`] for the step's own `t` and `dt`,
+/// so the time step may vary and the model may be time-varying or nonlinear (its mean is
+/// then integrated). For a constant `dt` and a linear model, use [`Discretized`] to compute
+/// $\Phi$ and $Q_d$ once.
 impl<T: Real, const N: usize, S, Q, D> ProcessModel<T, N> for (S, Q, D)
 where
     S: SystemJacobian<T, N, Domain = Continuous>,
@@ -548,8 +724,14 @@ where
 /// evaluated once, at $t = 0$ and linearized at $x = 0$: this is meant for **time-invariant
 /// linear** models, for which that is exact. A predict whose `dt` equals the stored one
 /// (bit for bit) reuses them; any other `dt` is discretized afresh for that step (at the
-/// step's `t`, linearized at the estimate), without error and without replacing the stored
-/// pair.
+/// step's `t`, [`Discretizer::discretize`]), without error and without replacing the
+/// stored pair.
+///
+/// A nonlinear system, one whose Jacobian at $(0, 0)$ is computed rather than lent
+/// ([`Lent::Owned`], see [`Discretizer`]), has no pair to reuse: every predict is
+/// discretized afresh, its mean integrated (SPEC.md §7.3), as the triple
+/// `(system, noise, method)` does ([`reuses_stored`](Self::reuses_stored) is then
+/// `false`).
 ///
 /// # Generic parameters
 /// - `T`: the scalar.
@@ -565,6 +747,8 @@ pub struct Discretized<T: Real, const N: usize, S, Q, D = Method> {
     dt: T,
     transition_matrix: SMatrix<T, N, N>,
     process_noise: SMatrix<T, N, N>,
+    /// The system lends its Jacobian (a linear model): the stored pair is reused.
+    linear: bool,
 }
 
 impl<T: Real, const N: usize, S, Q, D> Discretized<T, N, S, Q, D>
@@ -578,7 +762,7 @@ where
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming `dt` unless $0 < dt < \infty$; any error of the
-    /// discretizer ([`Discretizer::discretize`]).
+    /// discretizer ([`Discretizer::linearized`] at $x = 0$, $t = 0$).
     pub fn new(system: S, noise: Q, method: D, dt: T) -> Result<Self, Error> {
         if !dt.is_finite() || dt <= T::zero() {
             return Err(Error::InvalidParameter {
@@ -588,15 +772,25 @@ where
             });
         }
         let step = Step::new(T::zero(), dt)?;
-        let d = method.discretize(&system, &noise, &SVector::zeros(), step)?;
+        let zero = SVector::zeros();
+        let linear = matches!(system.jacobian(&zero, step), Lent::Borrowed(_));
+        let (transition_matrix, process_noise) = method.linearized(&system, &noise, &zero, step)?;
         Ok(Self {
             system,
             noise,
             method,
             dt,
-            transition_matrix: d.transition_matrix.into_owned(),
-            process_noise: d.process_noise.into_owned(),
+            transition_matrix,
+            process_noise,
+            linear,
         })
+    }
+
+    /// `true` if a predict of step [`dt`](Self::dt) reuses the stored pair: the system lends
+    /// its Jacobian (a linear model). `false` for a nonlinear system, which is discretized
+    /// afresh at every predict.
+    pub fn reuses_stored(&self) -> bool {
+        self.linear
     }
 
     /// The step `dt` the stored pair is for.
@@ -636,15 +830,16 @@ where
     Q: NoiseModel<T, N, Domain = Continuous>,
     D: Discretizer<T>,
 {
-    /// The stored $(\Phi \hat x, \Phi, Q_d)$ when `step.dt` equals [`dt`](Discretized::dt),
-    /// lent (no copy); otherwise the discretizer's result for `step`.
+    /// The stored $(\Phi \hat x, \Phi, Q_d)$ when `step.dt` equals [`dt`](Discretized::dt)
+    /// and the system is linear, lent (no copy); otherwise the discretizer's result for
+    /// `step` ([`Discretizer::discretize`]).
     #[inline]
     fn discrete_step(
         &self,
         x: &SVector<T, N>,
         step: Step<T>,
     ) -> Result<DiscreteStep<'_, T, N>, Error> {
-        if step.dt == self.dt {
+        if self.linear && step.dt == self.dt {
             let state = self.transition_matrix * x;
             ensure_finite_result(&state, Quantity::State)?;
             Ok(DiscreteStep::lent(

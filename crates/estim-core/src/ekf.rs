@@ -9,7 +9,9 @@
 /// - predict: $\hat x^- = f(\hat x^+)$ from [`ProcessModel::discrete_step`](crate::ProcessModel)
 ///   (or [`SystemModel::dynamics`](crate::SystemModel)), and
 ///   $P^- = \Phi P^+ \Phi^\mathsf{T} + Q_d$ with $\Phi = \partial f/\partial x$ at $\hat x^+$
-///   ([`SystemJacobian`](crate::SystemJacobian));
+///   ([`SystemJacobian`](crate::SystemJacobian)); for a continuous $\dot x = f(x, t)$ through
+///   a [`Discretizer`](crate::Discretizer), $\hat x^-$ is the [`rk4`](crate::rk4) solution
+///   over the step and $\Phi$, $Q_d$ are linearized at its midpoint (SPEC.md §7.3);
 /// - update: $\nu = z - h(\hat x^-)$ from
 ///   [`MeasurementModel::measurement`](crate::MeasurementModel) (or its
 ///   [`residual`](crate::MeasurementModel::residual), for angles), and the Joseph-form update

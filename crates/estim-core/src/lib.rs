@@ -29,7 +29,8 @@
 //!   the discretizers) and no others;
 //! - [`ProcessModel`]: what one predict needs, $(f(\hat x), \Phi, Q_d)$, implemented for every
 //!   discrete `(SystemJacobian, NoiseModel)` pair and for continuous models with a
-//!   discretizer.
+//!   discretizer (the mean of a nonlinear one integrated by [`rk4`] in substeps, $\Phi$ and
+//!   $Q_d$ linearized at the step's midpoint: SPEC.md §7.3, [`Integration`]).
 //!
 //! A matrix a model stores is lent to the filter ([`Lent::Borrowed`]), one computed for the
 //! call is handed over ([`Lent::Owned`]); nothing else is declared. Structure is found in
@@ -75,6 +76,7 @@ mod ekf;
 mod error;
 mod estimate;
 mod expm;
+mod integrate;
 mod kalman;
 pub mod linalg;
 mod model;
@@ -90,13 +92,14 @@ pub use covariance::{
     UdFactor,
 };
 pub use discretize::{
-    Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan, first_order, trapezoid,
-    van_loan,
+    Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan, WithIntegration, first_order,
+    trapezoid, van_loan,
 };
 pub use ekf::ExtendedKalmanFilter;
 pub use error::{Error, Quantity};
 pub use estimate::Estimate;
 pub use expm::{BlockUpperTriangular, expm, expm_block_upper_triangular};
+pub use integrate::{Integration, LinearizationPoint, Substeps, rk4};
 pub use kalman::{Innovation, KalmanFilter, Posterior, update_gaussian};
 pub use model::{
     Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
@@ -121,5 +124,6 @@ pub mod prelude {
     pub use crate::{ExtendedKalmanFilter, FilterRecord, rts_smooth_into};
     #[cfg(feature = "alloc")]
     pub use crate::{ForwardPass, rts_smooth};
+    pub use crate::{Integration, LinearizationPoint};
     pub use nalgebra::{SMatrix, SVector};
 }

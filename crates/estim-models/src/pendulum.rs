@@ -3,7 +3,7 @@
 use estim_core::params::positive;
 use estim_core::{
     Continuous, ContinuousNoise, DiscreteStep, Discretizer, Error, Lent, MeasurementJacobian,
-    MeasurementModel, ProcessModel, Real, Step, SystemJacobian, SystemModel, VanLoan,
+    MeasurementModel, ProcessModel, Real, Step, SystemJacobian, SystemModel, VanLoan, rk4,
 };
 use nalgebra::{Matrix1, Matrix2, RowVector2, SMatrix, SVector, Vector1, Vector2};
 
@@ -13,10 +13,13 @@ use nalgebra::{Matrix1, Matrix2, RowVector2, SMatrix, SVector, Vector1, Vector2}
 ///   E\\{w(t)w(\tau)\\} = q\\,\delta(t - \tau).$$
 ///
 /// As a continuous [`SystemModel`] it gives $f(x)$ and the Jacobian
-/// $F(x) = \begin{bmatrix} 0 & 1 \\\\ -\tfrac{g}{L}\cos\theta & -c \end{bmatrix}$. As a
-/// [`ProcessModel`] one step propagates the mean with the classical fourth-order Runge–Kutta
-/// method and takes $\Phi$ and $Q_d$ from Van Loan's discretization (SPEC.md §2) of the
-/// model linearized at the current estimate: the EKF's predict.
+/// $F(x) = \begin{bmatrix} 0 & 1 \\\\ -\tfrac{g}{L}\cos\theta & -c \end{bmatrix}$
+/// (computed at $x$, so a discretizer integrates its mean). As a [`ProcessModel`] one step
+/// is `(pendulum, pendulum.noise(), VanLoan)`'s (SPEC.md §2, §7.3): the mean integrated by
+/// the classical fourth-order Runge–Kutta method in substeps with
+/// $\lVert F\rVert_\infty dt_{sub} \le 0.1$, $\Phi$ and $Q_d$ from Van Loan's
+/// discretization of the model linearized at the step's midpoint
+/// $\tfrac12(\hat x + \hat x^-)$: the EKF's predict.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pendulum<T: Real> {
     g_over_l: T,
@@ -51,14 +54,14 @@ impl<T: Real> Pendulum<T> {
         Vector2::new(x[1], -self.g_over_l * x[0].sin() - self.damping * x[1])
     }
 
-    /// One classical Runge–Kutta (RK4) step of $\dot x = f(x)$ over `dt`.
-    pub fn rk4(&self, x: &SVector<T, 2>, dt: T) -> SVector<T, 2> {
-        let half = T::lit(0.5);
-        let k1 = self.vector_field(x);
-        let k2 = self.vector_field(&(x + k1 * (half * dt)));
-        let k3 = self.vector_field(&(x + k2 * (half * dt)));
-        let k4 = self.vector_field(&(x + k3 * dt));
-        x + (k1 + (k2 + k3) * T::lit(2.0) + k4) * (dt / T::lit(6.0))
+    /// One classical Runge–Kutta (RK4) step of $\dot x = f(x)$ over `dt`, with no substeps
+    /// ([`estim_core::rk4`] with one substep).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `dt` unless it is finite and $\ge 0$;
+    /// [`Error::NonFiniteResult`] if the state overflows.
+    pub fn rk4(&self, x: &SVector<T, 2>, dt: T) -> Result<SVector<T, 2>, Error> {
+        rk4(self, x, Step::new(T::zero(), dt)?, 1)
     }
 
     /// The white-noise input $G w$, $G = [0, 1]^\mathsf{T}$, spectral density $q$.
@@ -92,11 +95,7 @@ impl<T: Real> ProcessModel<T, 2> for Pendulum<T> {
         x: &SVector<T, 2>,
         step: Step<T>,
     ) -> Result<DiscreteStep<'_, T, 2>, Error> {
-        let linearized = VanLoan.discretize(self, &self.noise, x, step)?;
-        Ok(DiscreteStep {
-            state: self.rk4(x, step.dt),
-            ..linearized
-        })
+        VanLoan.discretize(self, &self.noise, x, step)
     }
 }
 

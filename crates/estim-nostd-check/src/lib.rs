@@ -89,6 +89,36 @@ pub fn aided_ins(samples: &[(f32, Option<f32>)]) -> Result<f32, Error> {
     Ok(filter.solution().p)
 }
 
+/// A nonlinear continuous model through a discretizer in `f32`, without `std` (SPEC.md
+/// §7.3): the mean of $\dot x_1 = x_2$, $\dot x_2 = -\sin x_1$ integrated by RK4 in
+/// substeps, $\Phi$ and $Q_d$ by Van Loan at the midpoint; returns the predicted angle.
+pub fn nonlinear_predict(theta: f32, dt: f32) -> Result<f32, Error> {
+    // Generic in the scalar, so that sin and cos are the libm ones of `Real`.
+    struct Swing;
+    impl<T: Real> SystemModel<T, 2> for Swing {
+        type Domain = Continuous;
+        fn dynamics(&self, x: &SVector<T, 2>, _: Step<T>) -> SVector<T, 2> {
+            SVector::<T, 2>::new(x[1], -x[0].sin())
+        }
+    }
+    impl<T: Real> SystemJacobian<T, 2> for Swing {
+        fn jacobian(&self, x: &SVector<T, 2>, _: Step<T>) -> Lent<'_, SMatrix<T, 2, 2>> {
+            SMatrix::<T, 2, 2>::new(T::zero(), T::one(), -x[0].cos(), T::zero()).into()
+        }
+    }
+    let noise = ContinuousNoise::new(
+        SMatrix::<f32, 2, 1>::new(0.0, 1.0),
+        SMatrix::<f32, 1, 1>::new(1e-3),
+    )?;
+    let mut kf = KalmanFilter::new(Estimate::new(
+        SVector::<f32, 2>::new(theta, 0.0),
+        SMatrix::<f32, 2, 2>::identity() * 1e-2,
+    )?);
+    let method = VanLoan.with_integration(Integration::fixed(8)?);
+    kf.predict(&(Swing, noise, method), dt)?;
+    Ok(kf.state()[0])
+}
+
 #[cfg(feature = "bare-metal")]
 #[panic_handler]
 fn panic(_info: &core::panic::PanicInfo<'_>) -> ! {
