@@ -449,3 +449,54 @@ fn the_attitude_models_jacobians_match_finite_differences() {
         assert!((df - phi.column(j)).amax() < 1e-7, "Φ column {j}");
     }
 }
+
+/// A continuous nonlinear model (SPEC.md §7.3): each sigma point is integrated. With a
+/// tiny covariance the sigma points all but coincide, and the predicted mean is the EKF's
+/// integrated mean to O(P) (measured 2e-11); the predicted covariance minus Q_d is the
+/// flow's Jacobian applied to P, which the EKF's Φ (Van Loan on F at the step's midpoint)
+/// approximates to O(dt²) (measured 2.9e-4 at dt = 0.05 s, g/L = 9.81: bound 1e-3).
+#[test]
+fn a_continuous_pendulum_is_integrated_point_by_point() {
+    use estim::models::Pendulum;
+    let pendulum = Pendulum::new(9.81, 0.1, 0.01).unwrap();
+    let x0 = Vector2::new(1.2, -0.4);
+    let p0 = nalgebra::Matrix2::new(1e-10, 2e-11, 2e-11, 3e-10);
+    let initial = Estimate::new(x0, p0).unwrap();
+    let mut ekf = KalmanFilter::new(initial);
+    let mut ukf = SigmaPointFilter::new(Unscented::<f64, 2>::classic(), initial).unwrap();
+    let mut ckf = SigmaPointFilter::new(Cubature::<f64, 2>::new(), initial).unwrap();
+    let dt = 0.05;
+    let d = ekf.predict_step(&pendulum, dt).unwrap().into_owned();
+    ukf.predict(&pendulum, dt).unwrap();
+    ckf.predict(&pendulum, dt).unwrap();
+    let phi = d.transition_matrix.into_owned();
+    let qd = d.process_noise.into_owned();
+    for (name, f) in [("UKF", ukf.estimate()), ("CKF", ckf.estimate())] {
+        let mean_error = (f.state() - ekf.state()).amax() / ekf.state().amax();
+        let propagated = f.covariance() - qd;
+        let cov_error = relative_difference(&propagated, &(phi * p0 * phi.transpose()));
+        println!("{name}: mean {mean_error:.1e}, ΦPΦᵀ {cov_error:.1e}");
+        assert!(mean_error < 1e-9, "{name} mean {mean_error}");
+        assert!(cov_error < 1e-3, "{name} covariance {cov_error}");
+    }
+    // And far from linear: a swing from 2 rad over 0.5 s with σ 0.3 rad — the mean is no
+    // longer f(x̂) (E f(x) ≠ f(E x)); the UKF and CKF agree with Gauss–Hermite of order 10
+    // (exact to degree 19 in each variable) within a few percent of the spread, the EKF
+    // does not have to.
+    let wide = Estimate::new(
+        Vector2::new(2.0, 0.0),
+        nalgebra::Matrix2::new(0.09, 0.0, 0.0, 0.04),
+    )
+    .unwrap();
+    let mut reference =
+        SigmaPointFilter::new(GaussHermite::<f64, 2>::new(10).unwrap(), wide).unwrap();
+    let mut ukf = SigmaPointFilter::new(Unscented::<f64, 2>::classic(), wide).unwrap();
+    reference.predict(&pendulum, 0.5).unwrap();
+    ukf.predict(&pendulum, 0.5).unwrap();
+    let spread = reference.std_devs();
+    let off = (ukf.state() - reference.state())
+        .component_div(&spread)
+        .amax();
+    println!("UKF mean off Gauss–Hermite(10) by {off:.3} σ");
+    assert!(off < 0.1, "{off}");
+}

@@ -3,7 +3,8 @@
 use estim_core::params::positive;
 use estim_core::{
     Continuous, ContinuousNoise, DiscreteStep, Discretizer, Error, Lent, MeasurementJacobian,
-    MeasurementModel, ProcessModel, Real, Step, SystemJacobian, SystemModel, VanLoan, rk4,
+    MeasurementModel, PointProcess, ProcessModel, Real, Step, SystemJacobian, SystemModel, VanLoan,
+    rk4,
 };
 use nalgebra::{Matrix1, Matrix2, RowVector2, SMatrix, SVector, Vector1, Vector2};
 
@@ -96,6 +97,22 @@ impl<T: Real> ProcessModel<T, 2> for Pendulum<T> {
         step: Step<T>,
     ) -> Result<DiscreteStep<'_, T, 2>, Error> {
         VanLoan.discretize(self, &self.noise, x, step)
+    }
+}
+
+/// The sigma-point filters' process (SPEC.md §7.3): every sigma point integrated as the
+/// EKF's mean is ([`rk4`] in substeps), $Q_d$ from Van Loan at the mean's step.
+impl<T: Real> PointProcess<T, 2> for Pendulum<T> {
+    fn propagate(&self, x: &SVector<T, 2>, step: Step<T>) -> Result<SVector<T, 2>, Error> {
+        (self, &self.noise, VanLoan).propagate(x, step)
+    }
+
+    fn process_noise(
+        &self,
+        x: &SVector<T, 2>,
+        step: Step<T>,
+    ) -> Result<Lent<'_, SMatrix<T, 2, 2>>, Error> {
+        Ok(self.discrete_step(x, step)?.process_noise)
     }
 }
 

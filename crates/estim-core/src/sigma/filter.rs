@@ -5,8 +5,9 @@ use crate::covariance::CovarianceFactor;
 use crate::estimate::ensure_state_finite;
 use crate::linalg::{Ldlt, ensure_finite, ensure_noise_covariance, is_finite, symmetrize};
 use crate::{
-    ChiSquareGate, CholeskyFactor, Discrete, Error, Estimate, Innovation, Lent, Manifold,
-    MeasurementModel, NoiseModel, Quantity, Real, Step, SystemModel,
+    ChiSquareGate, CholeskyFactor, Continuous, Discrete, Discretized, Discretizer, Error, Estimate,
+    Innovation, Lent, Manifold, MeasurementModel, NoiseModel, ProcessModel, Quantity, Real, Step,
+    SystemJacobian, SystemModel,
 };
 use nalgebra::{SMatrix, SVector};
 
@@ -14,8 +15,10 @@ use nalgebra::{SMatrix, SVector};
 /// $Q_d$ of a step, and nothing else (no Jacobian).
 ///
 /// Implemented for every pair `(S, Q)` of a discrete [`SystemModel`] and a discrete
-/// [`NoiseModel`], by value or by reference. Implement it directly for a process whose
-/// propagation can fail.
+/// [`NoiseModel`], by value or by reference, and for continuous models with a discretizer
+/// (the triple `(S, Q, D)` and [`Discretized`], SPEC.md §7.3: each point integrated by
+/// [`rk4`](crate::rk4), $Q_d$ from the discretizer at the mean). Implement it directly for a
+/// process whose propagation can fail.
 ///
 /// # Generic parameters
 /// - `T`: the scalar.
@@ -506,4 +509,77 @@ fn ensure_result_finite<T: Real, const N: usize, X: Manifold<T, N>>(x: &X) -> Re
     ensure_state_finite(x, Quantity::State).map_err(|_| Error::NonFiniteResult {
         quantity: Quantity::State,
     })
+}
+
+/// The mean of a continuous model at the end of `step` from `x` for a sigma-point filter
+/// (SPEC.md §7.3): the [`rk4`](crate::rk4) solution of $\dot x = f(x, t)$ with the
+/// discretizer's substeps for the system's Jacobian at `x`; for a model that lends its
+/// Jacobian (linear), $\Phi x$ of the discretizer's step, as the Kalman filter has it.
+fn continuous_point<T, const N: usize, S, Q, D>(
+    system: &S,
+    noise: &Q,
+    method: &D,
+    x: &SVector<T, N>,
+    step: Step<T>,
+) -> Result<SVector<T, N>, Error>
+where
+    T: Real,
+    S: SystemJacobian<T, N, Domain = Continuous>,
+    Q: NoiseModel<T, N, Domain = Continuous>,
+    D: Discretizer<T>,
+{
+    match system.jacobian(x, step) {
+        Lent::Borrowed(_) => Ok(method.discretize(system, noise, x, step)?.state),
+        Lent::Owned(f) => {
+            ensure_finite(&f, Quantity::TransitionMatrix)?;
+            let substeps = method.integration().substep_count(&f, step.dt)?;
+            crate::rk4(system, x, step, substeps)
+        }
+    }
+}
+
+/// A continuous model with a discretizer (SPEC.md §7.3): every sigma point integrated
+/// ([`rk4`](crate::rk4); $\Phi X_i$ for a linear model), $Q_d$ from the discretizer at the
+/// mean (its linearization point, as for the Kalman filter).
+impl<T: Real, const N: usize, S, Q, D> PointProcess<T, N> for (S, Q, D)
+where
+    S: SystemJacobian<T, N, Domain = Continuous>,
+    Q: NoiseModel<T, N, Domain = Continuous>,
+    D: Discretizer<T>,
+{
+    fn propagate(&self, x: &SVector<T, N>, step: Step<T>) -> Result<SVector<T, N>, Error> {
+        continuous_point(&self.0, &self.1, &self.2, x, step)
+    }
+
+    fn process_noise(
+        &self,
+        x: &SVector<T, N>,
+        step: Step<T>,
+    ) -> Result<Lent<'_, SMatrix<T, N, N>>, Error> {
+        Ok(self.2.discretize(&self.0, &self.1, x, step)?.process_noise)
+    }
+}
+
+/// [`Discretized`]: its stored $\Phi$ and $Q_d$ lent for a linear system at its step, the
+/// integration of the triple `(S, Q, D)` otherwise.
+impl<T: Real, const N: usize, S, Q, D> PointProcess<T, N> for Discretized<T, N, S, Q, D>
+where
+    S: SystemJacobian<T, N, Domain = Continuous>,
+    Q: NoiseModel<T, N, Domain = Continuous>,
+    D: Discretizer<T>,
+{
+    fn propagate(&self, x: &SVector<T, N>, step: Step<T>) -> Result<SVector<T, N>, Error> {
+        if self.reuses_stored() && step.dt == self.dt() {
+            return Ok(self.transition_matrix() * x);
+        }
+        continuous_point(self.system(), self.noise(), self.method(), x, step)
+    }
+
+    fn process_noise(
+        &self,
+        x: &SVector<T, N>,
+        step: Step<T>,
+    ) -> Result<Lent<'_, SMatrix<T, N, N>>, Error> {
+        Ok(ProcessModel::discrete_step(self, x, step)?.process_noise)
+    }
 }
