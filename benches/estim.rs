@@ -16,12 +16,14 @@ mod estim {
     pub mod ins_run;
     pub mod kalman;
     pub mod models;
+    pub mod sigma;
 }
 
 criterion_group!(
     benches,
     estim::kalman::bench,
     estim::ins_run::bench,
-    estim::discretize::bench
+    estim::discretize::bench,
+    estim::sigma::bench
 );
 criterion_main!(benches);

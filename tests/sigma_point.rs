@@ -500,3 +500,123 @@ fn a_continuous_pendulum_is_integrated_point_by_point() {
     println!("UKF mean off Gauss–Hermite(10) by {off:.3} σ");
     assert!(off < 0.1, "{off}");
 }
+
+mod invariants {
+    use super::*;
+    use crate::common::{exactly_symmetric, matrix, positive_definite, spd};
+    use proptest::prelude::*;
+
+    /// A nonlinear discrete system: a rotation-like mix with a quadratic term, scaled by
+    /// `gain` (large gains stretch the points far apart).
+    struct Bent {
+        a: SMatrix<f64, 3, 3>,
+        gain: f64,
+    }
+    impl SystemModel<f64, 3> for Bent {
+        type Domain = Discrete;
+        fn dynamics(&self, x: &SVector<f64, 3>, _: Step<f64>) -> SVector<f64, 3> {
+            self.a * x + Vector3::new(x[1] * x[2], x[0] * x[0], -x[0] * x[1]) * self.gain
+        }
+    }
+    use nalgebra::SVector;
+
+    /// A range-like measurement of the first two states.
+    struct Range(nalgebra::Matrix1<f64>);
+    impl MeasurementModel<f64, 3, 1> for Range {
+        fn measurement(&self, x: &SVector<f64, 3>) -> nalgebra::Vector1<f64> {
+            nalgebra::Vector1::new((x[0] * x[0] + x[1] * x[1] + 1.0).sqrt())
+        }
+        fn noise_covariance(&self) -> Lent<'_, nalgebra::Matrix1<f64>> {
+            Lent::Borrowed(&self.0)
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// After every `Ok` step the covariance is exactly symmetric and positive definite;
+        /// after every refused step the filter is bit-identical; for every rule, at
+        /// conditionings P/R from 1e-6 to 1e12 and measurements from tiny to 1e300.
+        #[test]
+        fn every_ok_step_leaves_a_covariance_and_every_refusal_nothing(
+            p0 in spd::<3>(1.0, 1e-3),
+            scale in -6i32..12,
+            a in matrix::<3, 3>(1.2),
+            gain in 0.0f64..3.0,
+            q in spd::<3>(0.1, 1e-9),
+            r_exp in -8i32..4,
+            zs in proptest::collection::vec(-1e3f64..1e3, 12),
+            wild in proptest::collection::vec(any::<u8>(), 12),
+            rule in 0usize..4,
+        ) {
+            let p0 = p0 * 10f64.powi(scale);
+            let initial = Estimate::new(Vector3::new(0.3, -0.2, 0.1), p0).unwrap();
+            let process = (Bent { a, gain }, DiscreteNoise::new(q).unwrap());
+            let sensor = Range(nalgebra::Matrix1::new(10f64.powi(r_exp)));
+            let rules: [&dyn SigmaPoints<f64, 3>; 4] = [
+                &Unscented::<f64, 3>::classic(),
+                &Unscented::<f64, 3>::new(0.3, 2.0, 0.0).unwrap(),
+                &Cubature::<f64, 3>::new(),
+                &GaussHermite::<f64, 3>::new(3).unwrap(),
+            ];
+            let mut f = SigmaPointFilter::new(rules[rule], initial).unwrap();
+            let (mut ok, mut refused) = (0, 0);
+            for (z, w) in zs.iter().zip(&wild) {
+                // Occasionally an absurd measurement: huge, or not finite.
+                let z = match w % 16 {
+                    0 => 1e300,
+                    1 => f64::NAN,
+                    2 => -1e-300,
+                    _ => *z,
+                };
+                for stage in 0..2 {
+                    let before = f;
+                    let result = if stage == 0 {
+                        f.predict(&process, 0.1).map(|_| ())
+                    } else {
+                        f.update(&sensor, &nalgebra::Vector1::new(z)).map(|_| ())
+                    };
+                    match result {
+                        Ok(()) => {
+                            ok += 1;
+                            let p = f.covariance();
+                            prop_assert!(exactly_symmetric(&p));
+                            prop_assert!(positive_definite(&p), "{p}");
+                            prop_assert!(f.state().iter().all(|v| v.is_finite()));
+                        }
+                        Err(_) => {
+                            refused += 1;
+                            // Bit for bit, the cached factor included.
+                            prop_assert_eq!(format!("{f:?}"), format!("{before:?}"));
+                        }
+                    }
+                }
+            }
+            prop_assert_eq!(ok + refused, 24);
+        }
+    }
+
+    /// A refused predict or update is bit-identical to the filter before it.
+    #[test]
+    fn refusals_are_bit_identical() {
+        let initial = Estimate::new(Vector3::new(0.3, -0.2, 0.1), Matrix3::identity()).unwrap();
+        let process = (
+            Bent {
+                a: Matrix3::identity(),
+                gain: 1.0,
+            },
+            DiscreteNoise::new(Matrix3::identity() * 1e-3).unwrap(),
+        );
+        let sensor = Range(nalgebra::Matrix1::new(1e-2));
+        let mut f = SigmaPointFilter::new(Unscented::<f64, 3>::classic(), initial).unwrap();
+        f.predict(&process, 0.1).unwrap();
+        let before = f;
+        assert!(
+            f.update(&sensor, &nalgebra::Vector1::new(f64::INFINITY))
+                .is_err()
+        );
+        assert_eq!(format!("{f:?}"), format!("{before:?}"));
+        assert!(f.predict(&process, f64::NAN).is_err());
+        assert_eq!(format!("{f:?}"), format!("{before:?}"));
+    }
+}

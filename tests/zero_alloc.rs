@@ -174,6 +174,75 @@ fn family(steps: usize) -> usize {
     count
 }
 
+/// The sigma-point filters (SPEC.md §7.1): the unscented, cubature and Gauss–Hermite rules
+/// on the continuous pendulum (each point integrated by RK4), a gated update, and the
+/// unscented filter on a unit-quaternion state (the manifold path, SPEC.md §7.2).
+fn sigma_family(steps: usize) -> usize {
+    use estim::models::{Pendulum, PendulumSensor};
+    use estim::nalgebra::{Matrix3, UnitQuaternion, Vector3};
+    use estim::{
+        ChiSquareGate, Cubature, Discrete, GaussHermite, Lent, SigmaPointFilter, Step, Unscented,
+    };
+    struct Spin(Vector3<f64>);
+    impl SystemModel<f64, 3, UnitQuaternion<f64>> for Spin {
+        type Domain = Discrete;
+        fn dynamics(&self, q: &UnitQuaternion<f64>, s: Step<f64>) -> UnitQuaternion<f64> {
+            q * UnitQuaternion::from_scaled_axis(self.0 * s.dt)
+        }
+    }
+    struct Down(Matrix3<f64>);
+    impl MeasurementModel<f64, 3, 3, UnitQuaternion<f64>> for Down {
+        fn measurement(&self, q: &UnitQuaternion<f64>) -> Vector3<f64> {
+            q.inverse_transform_vector(&Vector3::z())
+        }
+        fn noise_covariance(&self) -> Lent<'_, Matrix3<f64>> {
+            Lent::Borrowed(&self.0)
+        }
+    }
+    let pendulum = Pendulum::new(9.81, 0.1, 1e-3).unwrap();
+    let sensor = PendulumSensor::new(1.0, 0.05).unwrap();
+    let initial =
+        Estimate::new(SVector::<f64, 2>::new(0.5, 0.0), SMatrix::identity() * 0.1).unwrap();
+    let mut ukf = SigmaPointFilter::new(Unscented::classic(), initial).unwrap();
+    let mut ckf = SigmaPointFilter::new(Cubature::new(), initial).unwrap();
+    let mut ghf = SigmaPointFilter::new(GaussHermite::new(3).unwrap(), initial).unwrap();
+    let gate = ChiSquareGate::<1>::new(0.999).unwrap();
+    let spin = (
+        Spin(Vector3::new(0.1, -0.2, 0.3)),
+        DiscreteNoise::new(Matrix3::identity() * 1e-8).unwrap(),
+    );
+    let down = Down(Matrix3::identity() * 1e-4);
+    let mut attitude = SigmaPointFilter::new(
+        Unscented::<f64, 3>::classic(),
+        Estimate::new(
+            UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3),
+            Matrix3::identity() * 1e-2,
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let mut sum = 0.0;
+    let count = allocations_in(|| {
+        for k in 0..steps {
+            let z = SVector::<f64, 1>::new((k as f64 * 0.05).sin() * 0.4);
+            ukf.predict(&pendulum, 0.01).unwrap();
+            ckf.predict(&pendulum, 0.01).unwrap();
+            ghf.predict(&pendulum, 0.01).unwrap();
+            sum += ukf.update(&sensor, &z).unwrap().nis;
+            sum += ckf.innovation(&sensor, &z).unwrap().nis;
+            sum += ckf.update(&sensor, &z).unwrap().nis;
+            if let Ok(innovation) = ghf.update_gated(&sensor, &z, &gate) {
+                sum += innovation.nis;
+            }
+            attitude.predict(&spin, 0.01).unwrap();
+            let z = Vector3::new(0.01 * (k as f64).sin(), 0.0, 1.0).normalize();
+            sum += attitude.update(&down, &z).unwrap().nis;
+        }
+    });
+    assert!(sum.is_finite());
+    count
+}
+
 #[test]
 fn predict_and_update_never_allocate() {
     // The counter works: a Vec allocation is seen.
@@ -206,6 +275,10 @@ fn predict_and_update_never_allocate() {
     every_form!(f32, 6, 3, 10_000);
     every_form!(f32, 15, 6, 2_000);
     results.push(("aided INS, EKF, RTS", family(2_000)));
+    results.push((
+        "UKF, CKF, GH3, gated, UKF on a quaternion",
+        sigma_family(1_000),
+    ));
     for (case, count) in results {
         println!("{case}: {count} allocations");
         assert_eq!(count, 0, "{case} allocated {count} times");

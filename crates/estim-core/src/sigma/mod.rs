@@ -110,7 +110,7 @@ use nalgebra::{SMatrix, SVector};
 /// # Generic parameters
 /// - `T`: the scalar, `f64` or `f32`.
 /// - `N`: the dimension $n$ of the Gaussian (the state dimension).
-pub trait SigmaPoints<T: Real, const N: usize> {
+pub trait SigmaPoints<T: Real, const N: usize>: core::fmt::Debug {
     /// The number of points: $2n + 1$ ([`Unscented`]), $2n$ ([`Cubature`]), $p^n$
     /// ([`GaussHermite`]).
     fn count(&self) -> usize;
@@ -143,5 +143,29 @@ pub trait SigmaPoints<T: Real, const N: usize> {
         sqrt_covariance: &SMatrix<T, N, N>,
     ) -> SVector<T, N> {
         mean + self.offset(i, sqrt_covariance)
+    }
+}
+
+/// A rule by reference: `&dyn SigmaPoints<T, N>` for a rule chosen at run time.
+impl<T: Real, const N: usize, S: SigmaPoints<T, N> + ?Sized> SigmaPoints<T, N> for &S {
+    #[inline]
+    fn count(&self) -> usize {
+        (**self).count()
+    }
+    #[inline]
+    fn point(&self, i: usize) -> SVector<T, N> {
+        (**self).point(i)
+    }
+    #[inline]
+    fn mean_weight(&self, i: usize) -> T {
+        (**self).mean_weight(i)
+    }
+    #[inline]
+    fn covariance_weight(&self, i: usize) -> T {
+        (**self).covariance_weight(i)
+    }
+    #[inline]
+    fn offset(&self, i: usize, sqrt_covariance: &SMatrix<T, N, N>) -> SVector<T, N> {
+        (**self).offset(i, sqrt_covariance)
     }
 }

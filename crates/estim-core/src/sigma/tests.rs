@@ -1087,6 +1087,7 @@ fn non_finite_inputs_and_values_are_refused() {
 
 #[test]
 fn a_rule_with_no_points_is_refused() {
+    #[derive(Debug)]
     struct Empty;
     impl SigmaPoints<f64, 1> for Empty {
         fn count(&self) -> usize {
