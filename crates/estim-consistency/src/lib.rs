@@ -98,7 +98,9 @@ pub use chi2::{
 };
 pub use error::Error;
 pub use metrics::{nees, nis, standardized_innovation};
-pub use monte_carlo::{FilterUnderTest, KalmanStep, MonteCarlo, Report, StatisticSeries, run_rng};
+pub use monte_carlo::{
+    FilterUnderTest, KalmanStep, MonteCarlo, Report, SigmaStep, StatisticSeries, run_rng,
+};
 #[cfg(feature = "plot")]
 pub use plot::plot_report;
 pub use sampler::GaussianSampler;

@@ -11,8 +11,8 @@ use crate::{
 use core::fmt;
 use estim_core::params::{positive, require};
 use estim_core::{
-    CovarianceForm, Estimate, Innovation, Joseph, KalmanFilter, MeasurementJacobian,
-    MeasurementModel, ProcessModel, Real,
+    CovarianceForm, Estimate, Innovation, Joseph, KalmanFilter, Manifold, MeasurementJacobian,
+    MeasurementModel, PointProcess, ProcessModel, Real, SigmaPointFilter, SigmaPoints,
 };
 #[cfg(feature = "progress")]
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -30,7 +30,15 @@ use rayon::prelude::*;
 /// - `T`: the scalar.
 /// - `N`: the state dimension.
 /// - `M`: the measurement dimension.
-pub trait FilterUnderTest<T: Real, const N: usize, const M: usize> {
+/// - `X`: the state's type, a [`Manifold`] (a vector by default; the NEES is then taken of
+///   $x \boxminus \hat x$).
+pub trait FilterUnderTest<
+    T: Real,
+    const N: usize,
+    const M: usize,
+    X: Manifold<T, N> = SVector<T, N>,
+>
+{
     /// Projects the estimate ahead over `dt`.
     ///
     /// # Errors
@@ -44,7 +52,7 @@ pub trait FilterUnderTest<T: Real, const N: usize, const M: usize> {
     fn update(&mut self, z: &SVector<T, M>) -> Result<Innovation<T, M>, estim_core::Error>;
 
     /// The current estimate $(\hat x, P)$, whose NEES against the truth is taken.
-    fn estimate(&self) -> Estimate<T, N>;
+    fn estimate(&self) -> Estimate<T, N, X>;
 }
 
 /// A [`KalmanFilter`] with the process and measurement models it assumes (which may differ
@@ -57,16 +65,23 @@ pub trait FilterUnderTest<T: Real, const N: usize, const M: usize> {
 /// - `H`: the filter's [`MeasurementModel`].
 /// - `F`: the filter's covariance form ([`Joseph`], the default; SPEC.md §6).
 #[derive(Debug, Clone)]
-pub struct KalmanStep<T: Real, const N: usize, P, H, F: CovarianceForm = Joseph> {
-    filter: KalmanFilter<T, N, F>,
+pub struct KalmanStep<
+    T: Real,
+    const N: usize,
+    P,
+    H,
+    F: CovarianceForm = Joseph,
+    X: Manifold<T, N> = SVector<T, N>,
+> {
+    filter: KalmanFilter<T, N, F, X>,
     process: P,
     measurement: H,
 }
 
-impl<T: Real, const N: usize, P, H> KalmanStep<T, N, P, H, Joseph> {
+impl<T: Real, const N: usize, P, H, X: Manifold<T, N>> KalmanStep<T, N, P, H, Joseph, X> {
     /// A [`Joseph`]-form filter starting from `initial` with the models `process` and
     /// `measurement`.
-    pub fn new(initial: Estimate<T, N>, process: P, measurement: H) -> Self {
+    pub fn new(initial: Estimate<T, N, X>, process: P, measurement: H) -> Self {
         Self {
             filter: KalmanFilter::new(initial),
             process,
@@ -75,7 +90,9 @@ impl<T: Real, const N: usize, P, H> KalmanStep<T, N, P, H, Joseph> {
     }
 }
 
-impl<T: Real, const N: usize, P, H, F: CovarianceForm> KalmanStep<T, N, P, H, F> {
+impl<T: Real, const N: usize, P, H, F: CovarianceForm, X: Manifold<T, N>>
+    KalmanStep<T, N, P, H, F, X>
+{
     /// A filter in the covariance form `form` starting from `initial` with the models
     /// `process` and `measurement`.
     ///
@@ -83,7 +100,7 @@ impl<T: Real, const N: usize, P, H, F: CovarianceForm> KalmanStep<T, N, P, H, F>
     /// As [`KalmanFilter::with_form`].
     pub fn with_form(
         form: F,
-        initial: Estimate<T, N>,
+        initial: Estimate<T, N, X>,
         process: P,
         measurement: H,
     ) -> Result<Self, estim_core::Error> {
@@ -95,17 +112,18 @@ impl<T: Real, const N: usize, P, H, F: CovarianceForm> KalmanStep<T, N, P, H, F>
     }
 
     /// The filter.
-    pub fn filter(&self) -> &KalmanFilter<T, N, F> {
+    pub fn filter(&self) -> &KalmanFilter<T, N, F, X> {
         &self.filter
     }
 }
 
-impl<T, const N: usize, const M: usize, P, H, F> FilterUnderTest<T, N, M>
-    for KalmanStep<T, N, P, H, F>
+impl<T, const N: usize, const M: usize, P, H, F, X> FilterUnderTest<T, N, M, X>
+    for KalmanStep<T, N, P, H, F, X>
 where
     T: Real,
-    P: ProcessModel<T, N>,
-    H: MeasurementJacobian<T, N, M>,
+    X: Manifold<T, N>,
+    P: ProcessModel<T, N, X>,
+    H: MeasurementJacobian<T, N, M, X>,
     F: CovarianceForm,
 {
     #[inline]
@@ -119,7 +137,83 @@ where
     }
 
     #[inline]
-    fn estimate(&self) -> Estimate<T, N> {
+    fn estimate(&self) -> Estimate<T, N, X> {
+        self.filter.estimate()
+    }
+}
+
+/// A [`SigmaPointFilter`] (SPEC.md §7.1) with the models it assumes, as a
+/// [`FilterUnderTest`]: the unscented, cubature or Gauss–Hermite filter by its rule.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `N`: the state dimension.
+/// - `S`: the rule ([`SigmaPoints`]).
+/// - `P`: the filter's [`PointProcess`].
+/// - `H`: the filter's [`MeasurementModel`].
+/// - `X`: the state's type ([`Manifold`]; a vector by default).
+#[derive(Debug, Clone)]
+pub struct SigmaStep<
+    T: Real,
+    const N: usize,
+    S: SigmaPoints<T, N>,
+    P,
+    H,
+    X: Manifold<T, N> = SVector<T, N>,
+> {
+    filter: SigmaPointFilter<T, N, S, X>,
+    process: P,
+    measurement: H,
+}
+
+impl<T: Real, const N: usize, S: SigmaPoints<T, N>, P, H, X: Manifold<T, N>>
+    SigmaStep<T, N, S, P, H, X>
+{
+    /// A filter with rule `rule` starting from `initial` with the models `process` and
+    /// `measurement`.
+    ///
+    /// # Errors
+    /// As [`SigmaPointFilter::new`].
+    pub fn new(
+        rule: S,
+        initial: Estimate<T, N, X>,
+        process: P,
+        measurement: H,
+    ) -> Result<Self, estim_core::Error> {
+        Ok(Self {
+            filter: SigmaPointFilter::new(rule, initial)?,
+            process,
+            measurement,
+        })
+    }
+
+    /// The filter.
+    pub fn filter(&self) -> &SigmaPointFilter<T, N, S, X> {
+        &self.filter
+    }
+}
+
+impl<T, const N: usize, const M: usize, S, P, H, X> FilterUnderTest<T, N, M, X>
+    for SigmaStep<T, N, S, P, H, X>
+where
+    T: Real,
+    X: Manifold<T, N>,
+    S: SigmaPoints<T, N>,
+    P: PointProcess<T, N, X>,
+    H: MeasurementModel<T, N, M, X>,
+{
+    #[inline]
+    fn predict(&mut self, dt: T) -> Result<(), estim_core::Error> {
+        self.filter.predict(&self.process, dt).map(|_| ())
+    }
+
+    #[inline]
+    fn update(&mut self, z: &SVector<T, M>) -> Result<Innovation<T, M>, estim_core::Error> {
+        self.filter.update(&self.measurement, z)
+    }
+
+    #[inline]
+    fn estimate(&self) -> Estimate<T, N, X> {
         self.filter.estimate()
     }
 }
@@ -192,10 +286,17 @@ const LONG_RUN: usize = 1_000_000;
 /// - `P`: the truth's [`ProcessModel`].
 /// - `H`: the truth's [`MeasurementModel`].
 #[derive(Debug, Clone)]
-pub struct MonteCarlo<T: Real, const N: usize, const M: usize, P, H> {
+pub struct MonteCarlo<
+    T: Real,
+    const N: usize,
+    const M: usize,
+    P,
+    H,
+    X: Manifold<T, N> = SVector<T, N>,
+> {
     process: P,
     measurement: H,
-    initial: Estimate<T, N>,
+    initial: Estimate<T, N, X>,
     dt: T,
     runs: usize,
     steps: usize,
@@ -219,11 +320,12 @@ struct RunSeries {
     autocorrelation: Vec<Vec<f64>>,
 }
 
-impl<T, const N: usize, const M: usize, P, H> MonteCarlo<T, N, M, P, H>
+impl<T, const N: usize, const M: usize, P, H, X> MonteCarlo<T, N, M, P, H, X>
 where
     T: Real,
-    P: ProcessModel<T, N>,
-    H: MeasurementModel<T, N, M>,
+    X: Manifold<T, N>,
+    P: ProcessModel<T, N, X>,
+    H: MeasurementModel<T, N, M, X>,
 {
     /// A check whose truth follows `process` and `measurement` from `initial`
     /// $= (\hat x_0, P_0)$, stepped by `dt`, with the default settings.
@@ -231,7 +333,12 @@ where
     /// # Errors
     /// [`estim_core::Error::InvalidParameter`] (as [`Error::Core`]) unless `dt` is finite
     /// and $> 0$.
-    pub fn new(process: P, measurement: H, initial: Estimate<T, N>, dt: T) -> Result<Self, Error> {
+    pub fn new(
+        process: P,
+        measurement: H,
+        initial: Estimate<T, N, X>,
+        dt: T,
+    ) -> Result<Self, Error> {
         positive("dt", dt)?;
         Ok(Self {
             process,
@@ -343,9 +450,10 @@ where
     /// run); [`Error::Run`] naming the first run (in run order) and step that failed.
     pub fn run<F, Make>(&self, make_filter: Make) -> Result<Report, Error>
     where
-        F: FilterUnderTest<T, N, M>,
-        Make: Fn(&Estimate<T, N>) -> Result<F, estim_core::Error> + Sync,
+        F: FilterUnderTest<T, N, M, X>,
+        Make: Fn(&Estimate<T, N, X>) -> Result<F, estim_core::Error> + Sync,
         T: Send + Sync,
+        X: Send + Sync,
         P: Sync,
         H: Sync,
     {
@@ -458,8 +566,8 @@ where
     /// autocorrelations.
     fn one_run<F, Make>(&self, run: usize, make_filter: &Make) -> Result<RunSeries, Error>
     where
-        F: FilterUnderTest<T, N, M>,
-        Make: Fn(&Estimate<T, N>) -> Result<F, estim_core::Error>,
+        F: FilterUnderTest<T, N, M, X>,
+        Make: Fn(&Estimate<T, N, X>) -> Result<F, estim_core::Error>,
     {
         let at = |step: usize| move |error: estim_core::Error| Error::Run { run, step, error };
         let mut truth = TruthSimulator::new(

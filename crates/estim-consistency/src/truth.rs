@@ -3,7 +3,7 @@
 use crate::GaussianSampler;
 use estim_core::linalg::ensure_finite_result;
 use estim_core::{
-    DiscreteStep, Error, Estimate, MeasurementModel, ProcessModel, Quantity, Real, Step,
+    DiscreteStep, Error, Estimate, Manifold, MeasurementModel, ProcessModel, Quantity, Real, Step,
 };
 use nalgebra::{SMatrix, SVector};
 use rand::SeedableRng;
@@ -78,15 +78,35 @@ use rand_chacha::ChaCha8Rng;
 /// - `M`: the measurement dimension.
 /// - `P`: the [`ProcessModel`].
 /// - `H`: the [`MeasurementModel`].
+/// - `X`: the state's type, a [`Manifold`] (a vector by default): on a manifold the truth
+///   is $x_0 = \hat x_0 \boxplus F_0\xi$ and $x_{k+1} = f(x_k) \boxplus w_k$ (SPEC.md §7.2).
 #[derive(Debug, Clone)]
-pub struct TruthSimulator<T: Real, const N: usize, const M: usize, P, H> {
+pub struct TruthSimulator<
+    T: Real,
+    const N: usize,
+    const M: usize,
+    P,
+    H,
+    X: Manifold<T, N> = SVector<T, N>,
+> {
     process: P,
     measurement: H,
     rng: ChaCha8Rng,
-    state: SVector<T, N>,
+    state: X,
     time: T,
     process_noise: Option<GaussianSampler<T, N>>,
     measurement_noise: Option<GaussianSampler<T, M>>,
+}
+
+/// [`Error::NonFiniteResult`] for the state unless every number of `x` is finite.
+fn ensure_state<T: Real, const N: usize, X: Manifold<T, N>>(x: &X) -> Result<(), Error> {
+    match x.as_vector() {
+        Some(v) => ensure_finite_result(v, Quantity::State),
+        None if x.is_finite() => Ok(()),
+        None => Err(Error::NonFiniteResult {
+            quantity: Quantity::State,
+        }),
+    }
 }
 
 /// The cached sampler for `covariance`, refactorized if it changed.
@@ -105,11 +125,12 @@ fn sampler_for<'a, T: Real, const K: usize>(
     cache.as_ref().ok_or(Error::NonFiniteResult { quantity })
 }
 
-impl<T, const N: usize, const M: usize, P, H> TruthSimulator<T, N, M, P, H>
+impl<T, const N: usize, const M: usize, P, H, X> TruthSimulator<T, N, M, P, H, X>
 where
     T: Real,
-    P: ProcessModel<T, N>,
-    H: MeasurementModel<T, N, M>,
+    X: Manifold<T, N>,
+    P: ProcessModel<T, N, X>,
+    H: MeasurementModel<T, N, M, X>,
 {
     /// A simulator starting at time 0 from $x_0 = \hat x_0 + F_0\xi$, $F_0F_0^\mathsf{T} = P_0$,
     /// with $(\hat x_0, P_0)$ = `initial` and every later draw from `rng`.
@@ -119,11 +140,11 @@ where
     pub fn new(
         process: P,
         measurement: H,
-        initial: &Estimate<T, N>,
+        initial: &Estimate<T, N, X>,
         mut rng: ChaCha8Rng,
     ) -> Result<Self, Error> {
         let p0 = GaussianSampler::new(initial.covariance(), Quantity::Covariance)?;
-        let state = initial.state() + p0.sample(&mut rng);
+        let state = initial.state().plus(&p0.sample(&mut rng));
         Ok(Self {
             process,
             measurement,
@@ -142,7 +163,7 @@ where
     pub fn from_seed(
         process: P,
         measurement: H,
-        initial: &Estimate<T, N>,
+        initial: &Estimate<T, N, X>,
         seed: u64,
     ) -> Result<Self, Error> {
         Self::new(
@@ -155,7 +176,7 @@ where
 
     /// The true state $x_k$.
     #[inline]
-    pub fn state(&self) -> &SVector<T, N> {
+    pub fn state(&self) -> &X {
         &self.state
     }
 
@@ -175,29 +196,30 @@ where
         &self.measurement
     }
 
-    /// Advances the truth over `dt`: $x_{k+1} = f(x_k) + w_k$, $w_k \sim \mathcal N(0, Q_d)$
+    /// Advances the truth over `dt`: $x_{k+1} = f(x_k) + w_k$ ($f(x_k) \boxplus w_k$ on a
+    /// manifold), $w_k \sim \mathcal N(0, Q_d)$
     /// with $(f, Q_d)$ the process model's discrete step from $t_k$; returns $x_{k+1}$.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for a negative or non-finite `dt`; any error of the
     /// process model; as [`GaussianSampler::new`] for $Q_d$; [`Error::NonFiniteResult`] if
     /// the state overflows. The simulator (its generator included) is then unchanged.
-    pub fn step(&mut self, dt: T) -> Result<&SVector<T, N>, Error> {
+    pub fn step(&mut self, dt: T) -> Result<&X, Error> {
         let step = Step::new(self.time, dt)?;
         let DiscreteStep {
             state,
             process_noise,
             ..
         } = self.process.discrete_step(&self.state, step)?;
-        ensure_finite_result(&state, Quantity::State)?;
+        ensure_state(&state)?;
         let sampler = sampler_for(
             &mut self.process_noise,
             &process_noise,
             Quantity::ProcessNoise,
         )?;
         let mut rng = self.rng.clone();
-        let next = state + sampler.sample(&mut rng);
-        ensure_finite_result(&next, Quantity::State)?;
+        let next = state.plus(&sampler.sample(&mut rng));
+        ensure_state(&next)?;
         self.rng = rng;
         self.state = next;
         self.time += dt;

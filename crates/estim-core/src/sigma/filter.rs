@@ -131,9 +131,9 @@ impl<T: Real> Default for MeanIteration<T> {
 /// the states before and after, what the smoother of SPEC.md §7.1 needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PredictedStep<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>> {
-    /// $(m^-_{k+1}, P^-_{k+1})$.
+    /// $(m^-\_{k+1}, P^-\_{k+1})$.
     pub predicted: Estimate<T, N, X>,
-    /// $C_{k+1} = \sum_i W^c_i\\, (X_i \boxminus m_k)(Y_i \boxminus m^-_{k+1})^\mathsf{T}$.
+    /// $C_{k+1} = \sum_i W^c_i\\, (X_i \boxminus m_k)(Y_i \boxminus m^-\_{k+1})^\mathsf{T}$.
     pub cross_covariance: SMatrix<T, N, N>,
     /// The mean iterations taken (1 for vectors).
     pub iterations: usize,
