@@ -2,7 +2,8 @@
 //! allocation made on this test's thread while counting is switched on, and many filter
 //! steps of several sizes, in f64 and f32, in every covariance form (dense and selector
 //! measurements), and of the
-//! rest of the family (aided INS, EKF, RTS smoother), must make none.
+//! rest of the family (aided INS, EKF, RTS smoother, the sigma-point filter and smoother),
+//! must make none.
 //!
 //! This binary holds a single test so no other test thread allocates concurrently; the
 //! counter is thread-local anyway.
@@ -174,6 +175,41 @@ fn family(steps: usize) -> usize {
     count
 }
 
+/// The sigma-point smoother's no-alloc half: a UKF on the pendulum in `T` records into a
+/// caller-owned slice (`SigmaPointRecord::from_step`), then `sigma_point_rts_smooth_into`.
+/// Returns the allocations counted.
+fn sigma_point_smoother<T: Real>(steps: usize) -> usize {
+    use estim::models::{Pendulum, PendulumSensor};
+    use estim::{SigmaPointFilter, SigmaPointRecord, Unscented, sigma_point_rts_smooth_into};
+    let pendulum = Pendulum::new(T::lit(9.81), T::lit(0.1), T::lit(0.05)).unwrap();
+    let sensor = PendulumSensor::new(T::one(), T::lit(0.02)).unwrap();
+    let initial = Estimate::new(
+        SVector::<T, 2>::new(T::lit(0.6), T::zero()),
+        SMatrix::identity() * T::lit(2.5e-3),
+    )
+    .unwrap();
+    let mut ukf = SigmaPointFilter::new(Unscented::classic(), initial).unwrap();
+    let mut records = vec![SigmaPointRecord::initial(T::zero(), initial); steps + 1];
+    let mut smoothed = vec![initial; steps + 1];
+    let count = allocations_in(|| {
+        for k in 0..steps {
+            let step = ukf.predict(&pendulum, T::lit(0.02)).unwrap();
+            let z = SVector::<T, 1>::new(T::lit((k as f64 * 0.05).sin() * 0.5));
+            ukf.update(&sensor, &z).unwrap();
+            if let Some(record) = records.get_mut(k + 1) {
+                *record = SigmaPointRecord::from_step(ukf.time(), &step, ukf.estimate());
+            }
+        }
+        sigma_point_rts_smooth_into(&records, &mut smoothed).unwrap();
+    });
+    assert!(
+        smoothed
+            .iter()
+            .all(|e| e.state().iter().all(|v| v.is_finite()))
+    );
+    count
+}
+
 #[test]
 fn predict_and_update_never_allocate() {
     // The counter works: a Vec allocation is seen.
@@ -206,6 +242,14 @@ fn predict_and_update_never_allocate() {
     every_form!(f32, 6, 3, 10_000);
     every_form!(f32, 15, 6, 2_000);
     results.push(("aided INS, EKF, RTS", family(2_000)));
+    results.push((
+        "UKF, sigma-point RTS, f64",
+        sigma_point_smoother::<f64>(500),
+    ));
+    results.push((
+        "UKF, sigma-point RTS, f32",
+        sigma_point_smoother::<f32>(500),
+    ));
     for (case, count) in results {
         println!("{case}: {count} allocations");
         assert_eq!(count, 0, "{case} allocated {count} times");

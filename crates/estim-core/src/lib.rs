@@ -58,7 +58,8 @@
 //! ## Features
 //!
 //! - `std` (default): the platform's math library through nalgebra and num-traits.
-//! - `alloc`: the `Vec`-based [`ForwardPass`] recorder and `rts_smooth` without `std`.
+//! - `alloc`: the `Vec`-based [`ForwardPass`] and [`SigmaPointForwardPass`] recorders and
+//!   `rts_smooth`, `sigma_point_rts_smooth` without `std`.
 //! - `serde` (`no_std` too): [`Estimate`], the linear models, [`LinearMeasurement`],
 //!   [`Step`] and [`FormKind`] serialize as their defining fields and deserialize through
 //!   their validating constructors (an indefinite covariance is an error naming it, never a
@@ -118,9 +119,15 @@ pub use sigma::{
     PointProcess, PredictedStep, SigmaPointFilter, SigmaPoints, Transformed, Unscented,
     UnscentedKalmanFilter, unscented_transform,
 };
+pub use smoother::sigma_point::{
+    SigmaPointRecord, sigma_point_rts_smooth_into, sigma_point_rts_step,
+};
 pub use smoother::{FilterRecord, rts_smooth_into, rts_step};
 #[cfg(feature = "alloc")]
-pub use smoother::{ForwardPass, rts_smooth};
+pub use smoother::{
+    ForwardPass, rts_smooth,
+    sigma_point::{SigmaPointForwardPass, sigma_point_rts_smooth},
+};
 
 /// The items most users need, for a glob import: `use estim_core::prelude::*;`.
 pub mod prelude {
@@ -137,5 +144,8 @@ pub mod prelude {
     #[cfg(feature = "alloc")]
     pub use crate::{ForwardPass, rts_smooth};
     pub use crate::{Integration, LinearizationPoint};
+    #[cfg(feature = "alloc")]
+    pub use crate::{SigmaPointForwardPass, sigma_point_rts_smooth};
+    pub use crate::{SigmaPointRecord, sigma_point_rts_smooth_into};
     pub use nalgebra::{SMatrix, SVector};
 }
