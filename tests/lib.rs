@@ -15,6 +15,7 @@ mod discretize;
 mod ekf_rts;
 mod ins_1d;
 mod integrate;
+mod iterated;
 mod kalman;
 mod recorded_data;
 mod serde;

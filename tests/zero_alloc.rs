@@ -2,8 +2,8 @@
 //! allocation made on this test's thread while counting is switched on, and many filter
 //! steps of several sizes, in f64 and f32, in every covariance form (dense and selector
 //! measurements), and of the
-//! rest of the family (aided INS, EKF, RTS smoother, the sigma-point filter and smoother),
-//! must make none.
+//! rest of the family (aided INS, EKF, iterated EKF update, RTS smoother, the sigma-point
+//! filter and smoother), must make none.
 //!
 //! This binary holds a single test so no other test thread allocates concurrently; the
 //! counter is thread-local anyway.
@@ -95,6 +95,7 @@ fn run<T: Real, F: CovarianceForm, const N: usize, const M: usize>(form: F, step
     )
     .unwrap();
     let mut nis_sum = T::zero();
+    let three = Iteration::new(3, T::zero()).unwrap();
     let count = allocations_in(|| {
         for k in 0..steps {
             let z = SVector::<T, M>::from_fn(|i, _| T::lit(((k + i) as f64 * 0.1).sin()));
@@ -107,6 +108,12 @@ fn run<T: Real, F: CovarianceForm, const N: usize, const M: usize>(form: F, step
             assert!(kf.estimate().nees(&SVector::zeros()).is_ok());
             assert!(linalg::Ldlt::new(&kf.covariance(), estim::Quantity::Covariance).is_ok());
             nis_sum += kf.innovation(&sensor, &z).unwrap().nis;
+            let mut iterated = kf;
+            nis_sum += iterated
+                .update_iterated(&sensor, &z, &three)
+                .unwrap()
+                .innovation
+                .nis;
             assert!(kf.std_devs().iter().all(|s| s.is_finite()));
         }
     });
@@ -116,7 +123,8 @@ fn run<T: Real, F: CovarianceForm, const N: usize, const M: usize>(form: F, step
 
 /// The rest of the family: the closed-loop aided INS (`ErrorStateFilter` over the Van Loan
 /// `Discretized` error model, feedback and reset at every fix), the EKF on the pendulum
-/// (RK4 mean, Van Loan linearization, nonlinear sensor) and the RTS smoother over
+/// (RK4 mean, Van Loan linearization, nonlinear sensor; its iterated update, on a copy)
+/// and the RTS smoother over
 /// caller-owned slices (`rts_smooth_into`). Returns the allocations counted.
 fn family(steps: usize) -> usize {
     use estim::models::{Pendulum, PendulumSensor};
@@ -142,6 +150,7 @@ fn family(steps: usize) -> usize {
     let mut records = vec![first; steps.min(500)];
     let mut smoothed = vec![ekf.estimate(); records.len()];
     let mut sum = 0.0;
+    let iteration = Iteration::new(5, 1e-9).unwrap();
     let count = allocations_in(|| {
         for k in 0..steps {
             let a = (k as f64 * 0.01).sin();
@@ -152,6 +161,12 @@ fn family(steps: usize) -> usize {
             let step = ekf.predict_step(&pendulum, 0.01).unwrap();
             let predicted = ekf.estimate();
             let z = SVector::<f64, 1>::new((k as f64 * 0.05).sin() * 0.4);
+            let mut iterated = ekf;
+            sum += iterated
+                .update_iterated(&sensor, &z, &iteration)
+                .unwrap()
+                .innovation
+                .nis;
             sum += ekf.update(&sensor, &z).unwrap().nis;
             // Record k + 1 holds step k (record 0 is the initial estimate).
             if let Some(record) = records.get_mut(k + 1) {

@@ -26,6 +26,11 @@
 /// exactly (SPEC.md §3). The fixed-interval smoother [`rts_smooth_into`](crate::rts_smooth_into)
 /// serves both. See `estim_models::Pendulum` for a complete nonlinear model.
 ///
+/// Iterated, relinearizing until the estimate stops moving (Gauss–Newton on the MAP cost):
+/// the measurement update [`KalmanFilter::update_iterated`](crate::KalmanFilter::update_iterated)
+/// (the IEKF) and, over a whole recording,
+/// [`iterated_extended_smoother`](crate::iterated_extended_smoother) (`alloc`).
+///
 /// # A filter on the traits, the shortest complete example
 ///
 /// ```

@@ -9,6 +9,9 @@ use crate::{
 };
 use nalgebra::{SMatrix, SVector};
 
+mod iterated;
+pub use iterated::{IteratedUpdate, Iteration};
+
 /// What an update tells about its measurement: the innovation, its covariance and the NIS
 /// (SPEC.md §3), for gating and consistency checks.
 ///
@@ -474,7 +477,21 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
     where
         H: MeasurementJacobian<T, N, M, X> + ?Sized,
     {
-        let x = &self.state;
+        self.linearize_at(model, z, &self.state)
+    }
+
+    /// [`linearize`](Self::linearize) at a point `x` of the caller's choice: the iterated
+    /// update and smoother (kalman/iterated.rs) relinearize there.
+    #[inline(always)]
+    fn linearize_at<'m, H, const M: usize>(
+        &self,
+        model: &'m H,
+        z: Option<&SVector<T, M>>,
+        x: &X,
+    ) -> Result<Linearized<'m, T, N, M>, Error>
+    where
+        H: MeasurementJacobian<T, N, M, X> + ?Sized,
+    {
         let residual = match z {
             Some(z) => {
                 ensure_finite(z, Quantity::Measurement)?;

@@ -59,7 +59,7 @@
 //!
 //! - `std` (default): the platform's math library through nalgebra and num-traits.
 //! - `alloc`: the `Vec`-based [`ForwardPass`] and [`SigmaPointForwardPass`] recorders and
-//!   `rts_smooth`, `sigma_point_rts_smooth` without `std`.
+//!   `rts_smooth`, `sigma_point_rts_smooth`, `iterated_extended_smoother` without `std`.
 //! - `serde` (`no_std` too): [`Estimate`], the linear models, [`LinearMeasurement`],
 //!   [`Step`] and [`FormKind`] serialize as their defining fields and deserialize through
 //!   their validating constructors (an indefinite covariance is an error naming it, never a
@@ -106,7 +106,7 @@ pub use estimate::Estimate;
 pub use expm::{BlockUpperTriangular, expm, expm_block_upper_triangular};
 pub use gate::ChiSquareGate;
 pub use integrate::{Integration, LinearizationPoint, Substeps, rk4};
-pub use kalman::{Innovation, KalmanFilter, Posterior, update_gaussian};
+pub use kalman::{Innovation, IteratedUpdate, Iteration, KalmanFilter, Posterior, update_gaussian};
 pub use manifold::Manifold;
 pub use model::{
     Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
@@ -125,7 +125,7 @@ pub use smoother::sigma_point::{
 pub use smoother::{FilterRecord, rts_smooth_into, rts_step};
 #[cfg(feature = "alloc")]
 pub use smoother::{
-    ForwardPass, rts_smooth,
+    ForwardPass, SmoothedTrajectory, iterated_extended_smoother, rts_smooth,
     sigma_point::{SigmaPointForwardPass, sigma_point_rts_smooth},
 };
 
@@ -134,7 +134,7 @@ pub mod prelude {
     pub use crate::ChiSquareGate;
     pub use crate::{
         Continuous, ContinuousLinearSystem, ContinuousNoise, Discrete, DiscreteLinearSystem,
-        DiscreteNoise, DiscreteStep, Error, Estimate, Innovation, KalmanFilter, Lent,
+        DiscreteNoise, DiscreteStep, Error, Estimate, Innovation, Iteration, KalmanFilter, Lent,
         LinearMeasurement, Manifold, MeasurementJacobian, MeasurementModel, NoiseModel, Posterior,
         ProcessModel, Real, Step, SystemJacobian, SystemModel,
     };
@@ -142,7 +142,7 @@ pub mod prelude {
     pub use crate::{Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan};
     pub use crate::{ExtendedKalmanFilter, FilterRecord, rts_smooth_into};
     #[cfg(feature = "alloc")]
-    pub use crate::{ForwardPass, rts_smooth};
+    pub use crate::{ForwardPass, iterated_extended_smoother, rts_smooth};
     pub use crate::{Integration, LinearizationPoint};
     #[cfg(feature = "alloc")]
     pub use crate::{SigmaPointForwardPass, sigma_point_rts_smooth};

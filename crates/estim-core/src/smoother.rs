@@ -13,7 +13,11 @@ use nalgebra::SMatrix;
 #[cfg(feature = "alloc")]
 use nalgebra::SVector;
 
+#[cfg(feature = "alloc")]
+mod iterated;
 pub(crate) mod sigma_point;
+#[cfg(feature = "alloc")]
+pub use iterated::{SmoothedTrajectory, iterated_extended_smoother};
 
 /// What a forward (filtering) pass knows at one time index $k$, as the smoother needs it.
 ///

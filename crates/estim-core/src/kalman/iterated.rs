@@ -1,0 +1,308 @@
+//! The iterated extended Kalman filter's measurement update (Gauss–Newton on the MAP cost),
+//! and the relinearized predict and update that the iterated extended smoother
+//! ([`iterated_extended_smoother`](crate::iterated_extended_smoother)) is made of.
+//!
+//! Everything here goes through the filter's own routes (`linearize_at`, `commit_update`,
+//! `commit_predict` in kalman.rs): the covariance form computes every iterate, so its
+//! robustness and its refusals are those of [`KalmanFilter::update`].
+
+use super::{KalmanFilter, Linearized, check_linearized};
+use crate::linalg::ensure_finite;
+use crate::{
+    CovarianceFactor, CovarianceForm, DiscreteStep, Error, Innovation, MeasurementJacobian,
+    ProcessModel, Quantity, Real,
+};
+use nalgebra::SVector;
+
+/// When a Gauss–Newton iteration stops: after `max_iterations` linearizations, or as soon as
+/// a step is below `tolerance` — for [`KalmanFilter::update_iterated`] and
+/// [`iterated_extended_smoother`](crate::iterated_extended_smoother).
+///
+/// A step is measured in standard deviations, component by component: it is below the
+/// tolerance when $|\Delta_j| \le \mathrm{tol} \cdot \sigma_j$ for every component $j$
+/// (and, for the smoother, every time index), so one tolerance serves states of any units
+/// and scale. The reported step is $\max_j |\Delta_j| / \sigma_j$.
+///
+/// The fields are public so that the settings can be written as a literal; every use checks
+/// them ([`check`](Self::check)), and [`new`](Self::new) checks them at once.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Iteration<T> {
+    /// The most linearizations (Gauss–Newton steps) to make, $\ge 1$; `1` is the
+    /// extended Kalman filter's update (or the EKF and extended RTS smoother).
+    pub max_iterations: usize,
+    /// The step, in standard deviations, below which the iteration has converged: finite
+    /// and $\ge 0$ (`0` iterates until a step is exactly zero or the maximum is reached).
+    pub tolerance: T,
+}
+
+impl<T: Real> Iteration<T> {
+    /// Settings checked at once ([`check`](Self::check)).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `max_iterations` (zero) or `tolerance` (negative
+    /// or not finite).
+    pub fn new(max_iterations: usize, tolerance: T) -> Result<Self, Error> {
+        let settings = Self {
+            max_iterations,
+            tolerance,
+        };
+        settings.check()?;
+        Ok(settings)
+    }
+
+    /// Checks the settings: at least one iteration, a finite tolerance $\ge 0$.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `max_iterations` or `tolerance`.
+    pub fn check(&self) -> Result<(), Error> {
+        if self.max_iterations == 0 {
+            return Err(Error::InvalidParameter {
+                name: "max_iterations",
+                value: 0.0,
+                requirement: "at least 1",
+            });
+        }
+        crate::params::require(
+            "tolerance",
+            self.tolerance,
+            self.tolerance >= T::zero(),
+            "finite and >= 0",
+        )?;
+        Ok(())
+    }
+
+    /// Whether the step `delta` is within the tolerance of the standard deviations
+    /// $\sqrt{v_j}$, and its size $\max_j |\Delta_j| / \sqrt{v_j}$. A NaN never converges.
+    #[inline]
+    pub(crate) fn measure<const N: usize>(
+        &self,
+        delta: &SVector<T, N>,
+        variances: &SVector<T, N>,
+    ) -> (bool, T) {
+        let mut within = true;
+        let mut size = T::zero();
+        for j in 0..N {
+            let sigma = variances[j].sqrt();
+            let d = delta[j].abs();
+            within &= d <= self.tolerance * sigma;
+            let ratio = d / sigma;
+            // A NaN ratio is kept (every comparison with it would be false).
+            if ratio > size || !ratio.is_finite() {
+                size = ratio;
+            }
+        }
+        (within, size)
+    }
+}
+
+/// Twenty iterations and a tolerance of $\sqrt\varepsilon$ standard deviations (about
+/// 1.5e-8 for `f64`, 3.5e-4 for `f32`): a further step would not change a significant digit
+/// of the estimate that matters against its uncertainty.
+impl<T: Real> Default for Iteration<T> {
+    fn default() -> Self {
+        Self {
+            max_iterations: 20,
+            tolerance: T::default_epsilon().sqrt(),
+        }
+    }
+}
+
+/// What [`KalmanFilter::update_iterated`] reports: the innovation of the final
+/// linearization, how many linearizations were made, and whether the last step was within
+/// the tolerance.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `M`: the measurement dimension.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IteratedUpdate<T: Real, const M: usize> {
+    /// The innovation of the update that was committed, the one linearized at the last
+    /// iterate $x^{(I-1)}$: $\nu^{(I-1)}$, $S^{(I-1)} = H^{(I-1)} P^- H^{(I-1)\mathsf{T}} + R$
+    /// and its NIS (with one iteration, exactly what [`KalmanFilter::update`] returns).
+    pub innovation: Innovation<T, M>,
+    /// The number $I$ of linearizations (updates computed), $1 \le I \le$ `max_iterations`.
+    pub iterations: usize,
+    /// Whether the last step $x^{(I)} - x^{(I-1)}$ was within the tolerance. `false` means
+    /// the maximum was reached first; the committed estimate is then the last iterate.
+    pub converged: bool,
+    /// The last step in prior standard deviations, $\max_j |x^{(I)}\_j - x^{(I-1)}\_j| /
+    /// \sigma^-\_j$.
+    pub step: T,
+}
+
+impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
+    /// The iterated extended Kalman filter's measurement update (IEKF; Bell & Cathey, IEEE
+    /// TAC 38(2), 1993; Särkkä & Svensson, *Bayesian Filtering and Smoothing*, 2nd ed.,
+    /// 2023, ch. 7): Gauss–Newton on the maximum a posteriori cost
+    /// $$J(x) = (x - \hat x^-)^\mathsf{T} (P^-)^{-1} (x - \hat x^-) +
+    ///   (z - h(x))^\mathsf{T} R^{-1} (z - h(x)),$$
+    /// from $x^{(0)} = \hat x^-$:
+    /// $$H^{(i)} = \frac{\partial h}{\partial x}(x^{(i)}),\quad
+    ///   K^{(i)} = P^- H^{(i)\mathsf{T}} (H^{(i)} P^- H^{(i)\mathsf{T}} + R)^{-1},$$
+    /// $$x^{(i+1)} = \hat x^- + K^{(i)} \left(z - h(x^{(i)}) - H^{(i)} (\hat x^- - x^{(i)})\right),$$
+    /// until the step $x^{(i+1)} - x^{(i)}$ is within `iteration.tolerance` prior standard
+    /// deviations $\sigma^-\_j = \sqrt{P^-\_{jj}}$ in every component ([`Iteration`]) or
+    /// `iteration.max_iterations` iterates have been made. A fixed point is a stationary
+    /// point of $J$: $(P^-)^{-1}(x - \hat x^-) = H^\mathsf{T} R^{-1} (z - h(x))$.
+    ///
+    /// Each iterate is the form's own update of the prior $(\hat x^-, P^-)$ with the
+    /// measurement linearized at $x^{(i)}$, $h(x) \approx h(x^{(i)}) + H^{(i)} (x - x^{(i)})$:
+    /// residual $\nu^{(i)} = z - h(x^{(i)}) - H^{(i)}(\hat x^- - x^{(i)})$ and Jacobian
+    /// $H^{(i)}$, whose mean is $x^{(i+1)}$ (computed the form's way, so to its rounding:
+    /// `tests/iterated.rs` holds every form to the textbook iterates). The last one is
+    /// committed, so $P^+$ is
+    /// that update's (in the [`Joseph`](crate::Joseph) form
+    /// $(I - K^{(I-1)}H^{(I-1)}) P^- (I - K^{(I-1)}H^{(I-1)})^\mathsf{T} +
+    /// K^{(I-1)} R K^{(I-1)\mathsf{T}}$), with the form's robustness; each iterate costs one
+    /// update. With `max_iterations = 1` this is [`update`](Self::update), to the bit; on a
+    /// linear model the second iterate repeats the first, so it stops after 2. The
+    /// measurement's own [`residual`](crate::MeasurementModel::residual) gives
+    /// $z - h(x^{(i)})$ (angles wrapped).
+    ///
+    /// Not converging within the maximum is not an error: every iterate is a valid
+    /// posterior (a positive-definite update of the prior, the first one the EKF's), a fixed
+    /// small number of iterations is the usual real-time use, and the caller, told by
+    /// [`IteratedUpdate::converged`], decides (the filter is `Copy`: keep the prior to undo).
+    /// Gauss–Newton takes full steps: with a measurement far from the prior it may
+    /// oscillate, which `converged` and [`step`](IteratedUpdate::step) show.
+    ///
+    /// For vector states (`X` = [`SVector`]): on a manifold the iteration also needs the
+    /// Jacobian of $\hat x^- \boxminus x^{(i)}$, which the [`Manifold`](crate::Manifold)
+    /// trait does not give.
+    ///
+    /// ```
+    /// use estim_core::prelude::*;
+    /// use nalgebra::{Matrix1, Vector1};
+    ///
+    /// /// z = x³ + v.
+    /// struct Cube;
+    /// impl MeasurementModel<f64, 1, 1> for Cube {
+    ///     fn measurement(&self, x: &SVector<f64, 1>) -> SVector<f64, 1> {
+    ///         Vector1::new(x[0].powi(3))
+    ///     }
+    ///     fn noise_covariance(&self) -> Lent<'_, SMatrix<f64, 1, 1>> {
+    ///         Matrix1::new(0.01).into()
+    ///     }
+    /// }
+    /// impl MeasurementJacobian<f64, 1, 1> for Cube {
+    ///     fn jacobian(&self, x: &SVector<f64, 1>) -> Lent<'_, SMatrix<f64, 1, 1>> {
+    ///         Matrix1::new(3.0 * x[0] * x[0]).into()
+    ///     }
+    /// }
+    ///
+    /// # fn main() -> Result<(), Error> {
+    /// let prior = Estimate::new(Vector1::new(1.0), Matrix1::new(0.25))?;
+    /// let mut iekf = KalmanFilter::new(prior);
+    /// let report = iekf.update_iterated(&Cube, &Vector1::new(3.375), &Iteration::new(50, 1e-12)?)?;
+    /// assert!(report.converged);
+    /// // The MAP estimate solves 4(x − 1) = 300 x² (3.375 − x³).
+    /// let x = iekf.state()[0];
+    /// assert!((4.0 * (x - 1.0) - 300.0 * x * x * (3.375 - x.powi(3))).abs() < 1e-8);
+    /// # Ok(()) }
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for bad settings ([`Iteration::check`]); then, at any
+    /// iterate, as [`update`](Self::update) (a non-finite $h(x^{(i)})$ or $H^{(i)}$, $S$ not
+    /// positive definite, …). The filter is then unchanged, to the bit: nothing is written
+    /// before the last iterate is accepted.
+    pub fn update_iterated<H, const M: usize>(
+        &mut self,
+        model: &H,
+        z: &SVector<T, M>,
+        iteration: &Iteration<T>,
+    ) -> Result<IteratedUpdate<T, M>, Error>
+    where
+        H: MeasurementJacobian<T, N, M> + ?Sized,
+    {
+        iteration.check()?;
+        let variances = self.factor.variances();
+        // x⁽⁰⁾ = x̂⁻: the first linearization is update's own (the correction is zero).
+        let mut lin = self.linearize(model, Some(z))?;
+        let mut about = self.state;
+        let mut iterations = 1;
+        loop {
+            let mut trial = *self;
+            let innovation = trial.commit_update(&lin)?;
+            let (converged, step) = iteration.measure(&(trial.state - about), &variances);
+            if converged || iterations >= iteration.max_iterations {
+                *self = trial;
+                return Ok(IteratedUpdate {
+                    innovation,
+                    iterations,
+                    converged,
+                    step,
+                });
+            }
+            about = trial.state;
+            lin = self.linearize_about(model, z, &about)?;
+            iterations += 1;
+        }
+    }
+
+    /// The measurement linearized at `about` instead of at $\hat x$:
+    /// $\nu = z \boxminus h(\bar x) - H(\bar x)(\hat x - \bar x)$ with $H(\bar x)$ (the
+    /// affine model $h(\bar x) + H(\bar x)(x - \bar x)$ seen from the prior), every input
+    /// checked as [`update`](Self::update) checks it.
+    #[inline]
+    fn linearize_about<'m, H, const M: usize>(
+        &self,
+        model: &'m H,
+        z: &SVector<T, M>,
+        about: &SVector<T, N>,
+    ) -> Result<Linearized<'m, T, N, M>, Error>
+    where
+        H: MeasurementJacobian<T, N, M> + ?Sized,
+    {
+        ensure_finite(about, Quantity::State)?;
+        let mut lin = self.linearize_at(model, Some(z), about)?;
+        lin.residual -= *lin.h * (self.state - about);
+        check_linearized(&lin)?;
+        Ok(lin)
+    }
+
+    /// [`update`](Self::update) with the measurement linearized at `about` (a point of
+    /// the previous smoothed trajectory, for the iterated smoother).
+    ///
+    /// # Errors
+    /// As [`update`](Self::update); [`Error::NonFinite`] for a non-finite `about`. The
+    /// filter is then unchanged.
+    pub(crate) fn update_about<H, const M: usize>(
+        &mut self,
+        model: &H,
+        z: &SVector<T, M>,
+        about: &SVector<T, N>,
+    ) -> Result<Innovation<T, M>, Error>
+    where
+        H: MeasurementJacobian<T, N, M> + ?Sized,
+    {
+        let lin = self.linearize_about(model, z, about)?;
+        self.commit_update(&lin)
+    }
+
+    /// [`predict_step`](Self::predict_step) with the process linearized at `about` instead
+    /// of at $\hat x$: $\hat x^- = f(\bar x) + \Phi(\bar x)(\hat x - \bar x)$,
+    /// $P^- = \Phi(\bar x) P \Phi(\bar x)^\mathsf{T} + Q_d(\bar x)$. The returned step holds
+    /// that $\hat x^-$, $\Phi(\bar x)$ and $Q_d(\bar x)$.
+    ///
+    /// # Errors
+    /// As [`predict`](Self::predict); [`Error::NonFinite`] for a non-finite `about`. The
+    /// filter is then unchanged.
+    pub(crate) fn predict_about<'p, P: ProcessModel<T, N> + ?Sized>(
+        &mut self,
+        process: &'p P,
+        dt: T,
+        about: &SVector<T, N>,
+    ) -> Result<DiscreteStep<'p, T, N>, Error> {
+        ensure_finite(about, Quantity::State)?;
+        let (step, end) = self.step(dt)?;
+        let d = process.discrete_step(about, step)?;
+        // Φ is checked by commit_predict before anything is written.
+        let mean = d.state + *d.transition_matrix * (self.state - about);
+        self.commit_predict(&mean, &d.transition_matrix, &d.process_noise, end)?;
+        Ok(DiscreteStep { state: mean, ..d })
+    }
+}
