@@ -19,3 +19,4 @@ mod kalman;
 mod recorded_data;
 mod serde;
 mod sigma_point;
+mod sigma_sqrt;

@@ -11,10 +11,10 @@ use estim::core::{
 use nalgebra::{Matrix2x4, Matrix3, Matrix4, SMatrix, UnitQuaternion, Vector2, Vector3, Vector4};
 
 /// A linear process: the pair the filters predict with.
-type LinearProcess = (DiscreteLinearSystem<f64, 4>, DiscreteNoise<f64, 4>);
+pub type LinearProcess = (DiscreteLinearSystem<f64, 4>, DiscreteNoise<f64, 4>);
 
 /// A constant-velocity target in 2-D, (x, y, vx, vy), position measured.
-fn linear_model() -> (
+pub fn linear_model() -> (
     LinearProcess,
     LinearMeasurement<f64, 4, 2>,
     Estimate<f64, 4>,
@@ -49,7 +49,7 @@ fn linear_model() -> (
 }
 
 /// A seeded sequence of measurements (values only matter for being fixed).
-fn measurements(k: usize) -> Vector2<f64> {
+pub fn measurements(k: usize) -> Vector2<f64> {
     let t = k as f64;
     Vector2::new(
         1.0 + 0.7 * t + (0.9 * t).sin() * 3.0,
@@ -168,9 +168,9 @@ fn relative_difference_f32<const R: usize, const C: usize>(
 
 /// q_{k+1} = q_k ⊗ Exp(ω dt), a constant body rate; its Jacobian on the right-perturbed
 /// chart is Exp(ω dt)ᵀ (the adjoint of the step's inverse).
-struct Gyro {
-    omega: Vector3<f64>,
-    dt: f64,
+pub struct Gyro {
+    pub omega: Vector3<f64>,
+    pub dt: f64,
 }
 
 impl SystemModel<f64, 3, UnitQuaternion<f64>> for Gyro {
@@ -191,9 +191,9 @@ impl SystemJacobian<f64, 3, UnitQuaternion<f64>> for Gyro {
 }
 
 /// A reference direction (gravity, say) seen in the body frame: h(q) = Rᵀ(q) g.
-struct Direction {
-    reference: Vector3<f64>,
-    r: Matrix3<f64>,
+pub struct Direction {
+    pub reference: Vector3<f64>,
+    pub r: Matrix3<f64>,
 }
 
 impl MeasurementModel<f64, 3, 3, UnitQuaternion<f64>> for Direction {
@@ -214,7 +214,7 @@ impl MeasurementJacobian<f64, 3, 3, UnitQuaternion<f64>> for Direction {
     }
 }
 
-struct GyroNoise(Matrix3<f64>);
+pub struct GyroNoise(pub Matrix3<f64>);
 impl NoiseModel<f64, 3> for GyroNoise {
     type Domain = Discrete;
     fn covariance(&self, _: Step<f64>) -> Lent<'_, Matrix3<f64>> {

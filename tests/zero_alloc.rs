@@ -176,12 +176,14 @@ fn family(steps: usize) -> usize {
 
 /// The sigma-point filters (SPEC.md §7.1): the unscented, cubature and Gauss–Hermite rules
 /// on the continuous pendulum (each point integrated by RK4), a gated update, and the
-/// unscented filter on a unit-quaternion state (the manifold path, SPEC.md §7.2).
+/// unscented filter on a unit-quaternion state (the manifold path, SPEC.md §7.2); each
+/// also in the square-root form (SPEC.md §6).
 fn sigma_family(steps: usize) -> usize {
     use estim::models::{Pendulum, PendulumSensor};
     use estim::nalgebra::{Matrix3, UnitQuaternion, Vector3};
     use estim::{
-        ChiSquareGate, Cubature, Discrete, GaussHermite, Lent, SigmaPointFilter, Step, Unscented,
+        ChiSquareGate, Cubature, Discrete, GaussHermite, Lent, SigmaPointFilter, SquareRoot, Step,
+        Unscented,
     };
     struct Spin(Vector3<f64>);
     impl SystemModel<f64, 3, UnitQuaternion<f64>> for Spin {
@@ -206,6 +208,11 @@ fn sigma_family(steps: usize) -> usize {
     let mut ukf = SigmaPointFilter::new(Unscented::classic(), initial).unwrap();
     let mut ckf = SigmaPointFilter::new(Cubature::new(), initial).unwrap();
     let mut ghf = SigmaPointFilter::new(GaussHermite::new(3).unwrap(), initial).unwrap();
+    let mut sr_ukf =
+        SigmaPointFilter::with_form(SquareRoot, Unscented::classic(), initial).unwrap();
+    let mut sr_ckf = SigmaPointFilter::with_form(SquareRoot, Cubature::new(), initial).unwrap();
+    let mut sr_ghf =
+        SigmaPointFilter::with_form(SquareRoot, GaussHermite::new(3).unwrap(), initial).unwrap();
     let gate = ChiSquareGate::<1>::new(0.999).unwrap();
     let spin = (
         Spin(Vector3::new(0.1, -0.2, 0.3)),
@@ -221,6 +228,12 @@ fn sigma_family(steps: usize) -> usize {
         .unwrap(),
     )
     .unwrap();
+    let mut sr_attitude = SigmaPointFilter::with_form(
+        SquareRoot,
+        Unscented::<f64, 3>::classic(),
+        attitude.estimate(),
+    )
+    .unwrap();
     let mut sum = 0.0;
     let count = allocations_in(|| {
         for k in 0..steps {
@@ -234,9 +247,20 @@ fn sigma_family(steps: usize) -> usize {
             if let Ok(innovation) = ghf.update_gated(&sensor, &z, &gate) {
                 sum += innovation.nis;
             }
+            sr_ukf.predict(&pendulum, 0.01).unwrap();
+            sr_ckf.predict(&pendulum, 0.01).unwrap();
+            sr_ghf.predict(&pendulum, 0.01).unwrap();
+            sum += sr_ukf.update(&sensor, &z).unwrap().nis;
+            sum += sr_ckf.innovation(&sensor, &z).unwrap().nis;
+            sum += sr_ckf.update(&sensor, &z).unwrap().nis;
+            if let Ok(innovation) = sr_ghf.update_gated(&sensor, &z, &gate) {
+                sum += innovation.nis;
+            }
             attitude.predict(&spin, 0.01).unwrap();
+            sr_attitude.predict(&spin, 0.01).unwrap();
             let z = Vector3::new(0.01 * (k as f64).sin(), 0.0, 1.0).normalize();
             sum += attitude.update(&down, &z).unwrap().nis;
+            sum += sr_attitude.update(&down, &z).unwrap().nis;
         }
     });
     assert!(sum.is_finite());
@@ -276,7 +300,7 @@ fn predict_and_update_never_allocate() {
     every_form!(f32, 15, 6, 2_000);
     results.push(("aided INS, EKF, RTS", family(2_000)));
     results.push((
-        "UKF, CKF, GH3, gated, UKF on a quaternion",
+        "UKF, CKF, GH3, gated, UKF on a quaternion; dense and square root",
         sigma_family(1_000),
     ));
     for (case, count) in results {

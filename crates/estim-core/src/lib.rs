@@ -114,9 +114,9 @@ pub use model::{
 };
 pub use scalar::Real;
 pub use sigma::{
-    Cubature, CubatureKalmanFilter, GaussHermite, GaussHermiteKalmanFilter, MeanIteration,
-    PointProcess, PredictedStep, SigmaPointFilter, SigmaPoints, Transformed, Unscented,
-    UnscentedKalmanFilter, unscented_transform,
+    Cubature, CubatureKalmanFilter, DenseCovariance, GaussHermite, GaussHermiteKalmanFilter,
+    MeanIteration, PointProcess, PredictedStep, SigmaPointFilter, SigmaPointForm, SigmaPoints,
+    Transformed, Unscented, UnscentedKalmanFilter, unscented_transform,
 };
 pub use smoother::{FilterRecord, rts_smooth_into, rts_step};
 #[cfg(feature = "alloc")]

@@ -72,7 +72,9 @@ pub struct Ud;
 /// The square-root form: $P = S S^\mathsf{T}$ with $S$ lower triangular and a positive
 /// diagonal (Morf & Kailath 1975; Carlson 1973; Grewal & Andrews, *Kalman Filtering*,
 /// ch. 6), updated by orthogonal transformations only. Works with $\sqrt P$, so it keeps
-/// twice the significant digits of the other forms at the same precision.
+/// twice the significant digits of the other forms at the same precision. The same type
+/// selects the square-root sigma-point filters
+/// ([`SigmaPointForm`](crate::SigmaPointForm)).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
 pub struct SquareRoot;
 

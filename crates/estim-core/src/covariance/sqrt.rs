@@ -26,6 +26,34 @@ impl<T: Real, const N: usize> CholeskyFactor<T, N> {
     pub fn lower(&self) -> &SMatrix<T, N, N> {
         &self.s
     }
+
+    /// The cached factor of $Q_d$ (a copy, so that a step can use it and keep the result
+    /// only if it succeeds).
+    #[inline]
+    pub(crate) fn noise_cache(&self) -> NoiseFactor<T, N> {
+        self.noise
+    }
+
+    /// A factor from a computed $S$ and a noise cache, once `s` is checked: lower
+    /// triangular (its strict upper triangle is cleared), its diagonal positive, finite and
+    /// normal, every entry finite.
+    ///
+    /// # Errors
+    /// [`Error::NonFiniteResult`] for [`Quantity::Covariance`];
+    /// [`Error::NotPositiveDefinite`] naming the pivot.
+    #[inline]
+    pub(crate) fn from_lower(
+        mut s: SMatrix<T, N, N>,
+        noise: NoiseFactor<T, N>,
+    ) -> Result<Self, Error> {
+        for j in 1..N {
+            for i in 0..j {
+                s[(i, j)] = T::zero();
+            }
+        }
+        check_factored(&s, &s.diagonal(), &SVector::zeros(), -T::zero())?;
+        Ok(Self { s, noise })
+    }
 }
 
 /// Two factors are equal when their $S$ are; the cached factor of $Q_d$ is not compared.

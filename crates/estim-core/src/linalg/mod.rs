@@ -2,8 +2,9 @@
 //!
 //! One implementation of each mechanism, used everywhere: the square-root-free Cholesky
 //! factorization [`Ldlt`] (positive-definiteness checks, gain solves, NIS and NEES), the
-//! finiteness and symmetry checks, and exact symmetrization. Nothing here allocates, and no
-//! function panics: every index is bounded by the const dimensions.
+//! finiteness and symmetry checks, exact symmetrization, and the rank-one update and
+//! downdate of a Cholesky factor ([`cholesky_update`], [`cholesky_downdate`]). Nothing here
+//! allocates, and no function panics: every index is bounded by the const dimensions.
 
 use crate::{Error, Quantity, Real};
 use nalgebra::SMatrix;
@@ -11,10 +12,12 @@ use nalgebra::SMatrix;
 mod factor;
 mod kernel;
 mod ldlt;
+mod rank_one;
 
 pub(crate) use factor::{PsdFactor, Udu, ldl, psd_factor, solve_unit_upper, udu};
 pub(crate) use kernel::{product_columns, product_columns_checked};
 pub use ldlt::Ldlt;
+pub use rank_one::{cholesky_downdate, cholesky_update};
 
 /// Returns the first non-finite entry of `a` as `(row, col)`, or `None` if all are finite.
 #[inline]

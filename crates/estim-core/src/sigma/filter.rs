@@ -1,9 +1,15 @@
 //! The sigma-point filters (SPEC.md §7.1): one filter, the rule a parameter.
 
-use super::{Cubature, GaussHermite, SigmaPoints, Unscented, unscented_transform};
+use super::form::{predicted_factor, updated_factor};
+use super::{
+    Cubature, DenseCovariance, GaussHermite, SigmaPointForm, SigmaPoints, Unscented,
+    unscented_transform,
+};
 use crate::covariance::CovarianceFactor;
 use crate::estimate::ensure_state_finite;
-use crate::linalg::{Ldlt, ensure_finite, ensure_noise_covariance, is_finite, symmetrize};
+use crate::linalg::{
+    Ldlt, ensure_finite, ensure_noise_covariance, is_finite, psd_factor, symmetrize,
+};
 use crate::{
     ChiSquareGate, CholeskyFactor, Continuous, Discrete, Discretized, Discretizer, Error, Estimate,
     Innovation, Lent, Manifold, MeasurementModel, NoiseModel, ProcessModel, Quantity, Real, Step,
@@ -131,9 +137,9 @@ impl<T: Real> Default for MeanIteration<T> {
 /// the states before and after, what the smoother of SPEC.md §7.1 needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PredictedStep<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>> {
-    /// $(m^-_{k+1}, P^-_{k+1})$.
+    /// $(m^-\_{k+1}, P^-\_{k+1})$.
     pub predicted: Estimate<T, N, X>,
-    /// $C_{k+1} = \sum_i W^c_i\\, (X_i \boxminus m_k)(Y_i \boxminus m^-_{k+1})^\mathsf{T}$.
+    /// $C_{k+1} = \sum_i W^c_i\\, (X_i \boxminus m_k)(Y_i \boxminus m^-\_{k+1})^\mathsf{T}$.
     pub cross_covariance: SMatrix<T, N, N>,
     /// The mean iterations taken (1 for vectors).
     pub iterations: usize,
@@ -141,10 +147,13 @@ pub struct PredictedStep<T: Real, const N: usize, X: Manifold<T, N> = SVector<T,
 
 /// A sigma-point Kalman filter (SPEC.md §7.1): the unscented ([`Unscented`]), cubature
 /// ([`Cubature`]) or Gauss–Hermite ([`GaussHermite`]) filter by its rule `S`, on any
-/// [`PointProcess`] and [`MeasurementModel`] — no Jacobians.
+/// [`PointProcess`] and [`MeasurementModel`] — no Jacobians — in the covariance form `F`:
+/// [`DenseCovariance`] (the default) or the square-root form of SPEC.md §6,
+/// [`SquareRoot`](crate::SquareRoot) (the square-root UKF, CKF and Gauss–Hermite filter:
+/// [`SigmaPointForm`], made with [`with_form`](Self::with_form)).
 ///
 /// With $P = L L^\mathsf{T}$ (the Cholesky factor the filter keeps, SPEC.md §6's
-/// [`CholeskyFactor`]) and the rule's unit points $\xi_i$ and weights:
+/// [`CholeskyFactor`]) and the rule's unit points $\xi_i$ and weights, in the dense form:
 ///
 /// - predict: $X_i = \hat x \boxplus L\xi_i$, $Y_i = f(X_i)$,
 ///   $m^- = \bar Y$ (the weighted mean, iterated on a manifold: [`MeanIteration`]),
@@ -159,49 +168,85 @@ pub struct PredictedStep<T: Real, const N: usize, X: Manifold<T, N> = SVector<T,
 /// vector state is the special case $\boxplus = +$, $\boxminus = -$; on a linear-Gaussian
 /// model every rule gives the Kalman filter's numbers.
 ///
+/// The square-root form computes the same means, innovations and gains, and propagates
+/// $L$ instead of $P$: $L^-$ from the deviations $\sqrt{W^c_i}\\,(Y_i \boxminus m^-)$ and
+/// $\sqrt{Q_d}$, $L^+$ from $\sqrt{W^c_i}\\,(L^-\xi_i - K(Z_i - \hat z))$ and $K\sqrt R$, by
+/// rank-one Cholesky updates (and downdates for negative weights), each a second pass over
+/// the points (see [`SigmaPointForm`]). Nothing is subtracted that the result depends on,
+/// so it stays positive definite where $P^- - KSK^\mathsf{T}$ cancels.
+///
 /// Every step that returns `Ok` leaves a covariance proven positive definite by its
 /// Cholesky factorization (the factor the next step draws its points from); every failed
 /// step returns [`Error`] and leaves the filter bit-for-bit unchanged: non-finite inputs,
 /// $Q_d$ or $R$ not a covariance, a model value that is not finite, $S$ that cannot be
 /// factorized, $P^-$ or $P^+$ not positive definite (with a negative $W^c_0$, or when
 /// $P^- - KSK^\mathsf{T}$ cancels to rounding: the factored form is the robust choice there),
-/// a measurement outside a [`ChiSquareGate`]. Nothing allocates.
+/// a measurement outside a [`ChiSquareGate`]; in the square-root form, a downdate for a
+/// negative weight that would leave the factor indefinite, or a final factor whose diagonal
+/// is not positive and normal. Nothing allocates.
 ///
 /// # Generic parameters
 /// - `T`: the scalar, `f64` or `f32`.
 /// - `N`: the state dimension (of the tangent space for a state on a manifold).
 /// - `S`: the rule, a [`SigmaPoints`].
 /// - `X`: the state's type, a [`Manifold`] of dimension `N` (a vector by default).
+/// - `F`: the covariance form, a [`SigmaPointForm`]: [`DenseCovariance`] (the default) or
+///   [`SquareRoot`](crate::SquareRoot).
+///
+/// ```
+/// use estim_core::{
+///     DiscreteLinearSystem, DiscreteNoise, Error, Estimate, LinearMeasurement,
+///     SigmaPointFilter, SquareRoot, Unscented,
+/// };
+/// use nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
+///
+/// # fn main() -> Result<(), Error> {
+/// let process = (
+///     DiscreteLinearSystem::new(Matrix2::<f64>::new(1.0, 0.1, 0.0, 1.0))?,
+///     DiscreteNoise::new(Matrix2::new(1e-6, 0.0, 0.0, 1e-4))?,
+/// );
+/// let fix = LinearMeasurement::new(Matrix1x2::new(1.0, 0.0), Matrix1::new(1e-6))?;
+/// // A prior 10¹⁸ times the measurement noise.
+/// let initial = Estimate::new(Vector2::zeros(), Matrix2::identity() * 1e12)?;
+/// let mut srukf = SigmaPointFilter::with_form(SquareRoot, Unscented::classic(), initial)?;
+/// srukf.predict(&process, 0.1)?;
+/// srukf.update(&fix, &Vector1::new(2.0))?;
+/// assert!((srukf.std_devs()[0] - 1e-3).abs() < 1e-9);
+/// # Ok(()) }
+/// ```
 #[derive(Debug, Clone, Copy)]
 pub struct SigmaPointFilter<
     T: Real,
     const N: usize,
     S: SigmaPoints<T, N>,
     X: Manifold<T, N> = SVector<T, N>,
+    F: SigmaPointForm = DenseCovariance,
 > {
     rule: S,
     state: X,
     factor: CholeskyFactor<T, N>,
     time: T,
     mean_iteration: MeanIteration<T>,
+    form: F,
 }
 
-/// The unscented Kalman filter: [`SigmaPointFilter`] with the scaled [`Unscented`] rule.
-pub type UnscentedKalmanFilter<T, const N: usize, X = SVector<T, N>> =
-    SigmaPointFilter<T, N, Unscented<T, N>, X>;
+/// The unscented Kalman filter: [`SigmaPointFilter`] with the scaled [`Unscented`] rule
+/// (the square-root UKF with `F` = [`SquareRoot`](crate::SquareRoot)).
+pub type UnscentedKalmanFilter<T, const N: usize, X = SVector<T, N>, F = DenseCovariance> =
+    SigmaPointFilter<T, N, Unscented<T, N>, X, F>;
 
 /// The cubature Kalman filter (Arasaratnam & Haykin 2009): [`SigmaPointFilter`] with the
-/// [`Cubature`] rule.
-pub type CubatureKalmanFilter<T, const N: usize, X = SVector<T, N>> =
-    SigmaPointFilter<T, N, Cubature<T, N>, X>;
+/// [`Cubature`] rule (the square-root CKF with `F` = [`SquareRoot`](crate::SquareRoot)).
+pub type CubatureKalmanFilter<T, const N: usize, X = SVector<T, N>, F = DenseCovariance> =
+    SigmaPointFilter<T, N, Cubature<T, N>, X, F>;
 
 /// The Gauss–Hermite Kalman filter (Ito & Xiong 2000): [`SigmaPointFilter`] with the
 /// [`GaussHermite`] product rule of a chosen order.
-pub type GaussHermiteKalmanFilter<T, const N: usize, X = SVector<T, N>> =
-    SigmaPointFilter<T, N, GaussHermite<T, N>, X>;
+pub type GaussHermiteKalmanFilter<T, const N: usize, X = SVector<T, N>, F = DenseCovariance> =
+    SigmaPointFilter<T, N, GaussHermite<T, N>, X, F>;
 
-impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>> PartialEq
-    for SigmaPointFilter<T, N, S, X>
+impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>, F: SigmaPointForm> PartialEq
+    for SigmaPointFilter<T, N, S, X, F>
 {
     /// Two filters are equal when their states, covariance factors, times and mean
     /// iterations are (the rules are not compared).
@@ -216,20 +261,41 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>> PartialEq
 impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
     SigmaPointFilter<T, N, S, X>
 {
-    /// A filter with rule `rule` starting from the validated estimate $(\hat x_0, P_0)$ at
-    /// time 0.
+    /// A filter with rule `rule` in the [`DenseCovariance`] form starting from the
+    /// validated estimate $(\hat x_0, P_0)$ at time 0.
     ///
     /// # Errors
     /// [`Error::NotPositiveDefinite`] if $P_0$ cannot be Cholesky-factored (singular to
     /// working precision).
     pub fn new(rule: S, initial: Estimate<T, N, X>) -> Result<Self, Error> {
+        Self::with_form(DenseCovariance, rule, initial)
+    }
+}
+
+impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>, F: SigmaPointForm>
+    SigmaPointFilter<T, N, S, X, F>
+{
+    /// A filter in the covariance form `form` ([`DenseCovariance`] or
+    /// [`SquareRoot`](crate::SquareRoot)) with rule `rule`, starting from the validated
+    /// estimate $(\hat x_0, P_0)$ at time 0.
+    ///
+    /// # Errors
+    /// [`Error::NotPositiveDefinite`] if $P_0$ cannot be Cholesky-factored (singular to
+    /// working precision).
+    pub fn with_form(form: F, rule: S, initial: Estimate<T, N, X>) -> Result<Self, Error> {
         Ok(Self {
             rule,
             state: initial.state,
             factor: CholeskyFactor::from_covariance(&initial.covariance)?,
             time: T::zero(),
             mean_iteration: MeanIteration::default(),
+            form,
         })
+    }
+
+    /// The covariance form.
+    pub fn form(&self) -> F {
+        self.form
     }
 
     /// The same filter with another [`MeanIteration`] (for states on a manifold).
@@ -304,7 +370,10 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
     /// process; [`Error::NonFiniteResult`] for [`Quantity::State`] if $f$ is not finite at a
     /// point or the moments overflow; [`Error::NonFinite`], [`Error::NegativeDiagonal`] or
     /// [`Error::NotSymmetric`] for $Q_d$; [`Error::NotPositiveDefinite`] if $P^-$ is not
-    /// positive definite. The filter is then unchanged.
+    /// positive definite (in the square-root form: $Q_d$ indefinite, a downdate for a
+    /// negative weight refused, or a pivot of $S^-$ not positive and normal);
+    /// [`Error::NonFiniteResult`] for the covariance if it overflows. The filter is then
+    /// unchanged.
     pub fn predict<P: PointProcess<T, N, X> + ?Sized>(
         &mut self,
         process: &P,
@@ -358,11 +427,20 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
                 break moments;
             }
         };
-        let p = symmetrize(&(moments.covariance + *q));
-        ensure_finite(&p, Quantity::Covariance).map_err(|_| Error::NonFiniteResult {
-            quantity: Quantity::Covariance,
-        })?;
-        let factor = CholeskyFactor::from_covariance(&p)?;
+        let (factor, p) = if F::SQUARE_ROOT {
+            // The cache is a copy: kept only if the step succeeds.
+            let mut noise = self.factor.noise_cache();
+            let root = *noise.of(&q)?;
+            let s = predicted_factor(&self.rule, &x, &l, process, step, &centre, &root)?;
+            let factor = CholeskyFactor::from_lower(s, noise)?;
+            (factor, factor.covariance())
+        } else {
+            let p = symmetrize(&(moments.covariance + *q));
+            ensure_finite(&p, Quantity::Covariance).map_err(|_| Error::NonFiniteResult {
+                quantity: Quantity::Covariance,
+            })?;
+            (CholeskyFactor::from_covariance(&p)?, p)
+        };
         self.state = centre;
         self.factor = factor;
         self.time = end;
@@ -399,7 +477,9 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
     /// [`Error::NotSymmetric`] for $R$); [`Error::NonFiniteResult`] for
     /// [`Quantity::PredictedMeasurement`] if $h$ is not finite at a point, for the NIS or
     /// the state if they overflow; [`Error::NotPositiveDefinite`] when $S$ cannot be
-    /// factorized or $P^+$ is not positive definite. The filter is then unchanged.
+    /// factorized or $P^+$ is not positive definite (in the square-root form: $R$
+    /// indefinite, a downdate for a negative weight refused, or a pivot of $S^+$ not
+    /// positive and normal). The filter is then unchanged.
     pub fn update<H, const M: usize>(
         &mut self,
         model: &H,
@@ -409,7 +489,7 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
         H: MeasurementModel<T, N, M, X> + ?Sized,
     {
         let prepared = self.prepare(model, z)?;
-        self.commit(&prepared)
+        self.commit(model, &prepared)
     }
 
     /// [`update`](Self::update) behind a χ² gate: `z` is incorporated only if its NIS is at
@@ -429,7 +509,7 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
     {
         let prepared = self.prepare(model, z)?;
         gate.check(&prepared.innovation)?;
-        self.commit(&prepared)
+        self.commit(model, &prepared)
     }
 
     /// The moments of a measurement, its innovation and the factorized $S$: every check of
@@ -473,24 +553,45 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
                 nis,
             },
             gain,
+            predicted: moments.mean,
         })
     }
 
-    /// $\hat x^+ = m^- \boxplus K\nu$, $P^+ = P^- - K S K^\mathsf{T}$, committed only if both
-    /// are valid.
-    fn commit<const M: usize>(
+    /// $\hat x^+ = m^- \boxplus K\nu$ and $P^+$ ($P^- - K S K^\mathsf{T}$ factored, or the
+    /// square-root form's $S^+$), committed only if both are valid.
+    fn commit<H, const M: usize>(
         &mut self,
+        model: &H,
         prepared: &Prepared<T, N, M>,
-    ) -> Result<Innovation<T, M>, Error> {
+    ) -> Result<Innovation<T, M>, Error>
+    where
+        H: MeasurementModel<T, N, M, X> + ?Sized,
+    {
         let k = &prepared.gain;
         let innovation = prepared.innovation;
         let state = self.state.plus(&(k * innovation.residual));
         ensure_result_finite(&state)?;
-        let p = symmetrize(&(self.factor.covariance() - k * innovation.covariance * k.transpose()));
-        ensure_finite(&p, Quantity::Covariance).map_err(|_| Error::NonFiniteResult {
-            quantity: Quantity::Covariance,
-        })?;
-        let factor = CholeskyFactor::from_covariance(&p)?;
+        let factor = if F::SQUARE_ROOT {
+            let r = model.noise_covariance();
+            let root = psd_factor(&*r, Quantity::MeasurementNoise)?;
+            let s = updated_factor(
+                &self.rule,
+                &self.state,
+                self.factor.lower(),
+                model,
+                &prepared.predicted,
+                k,
+                &root,
+            )?;
+            CholeskyFactor::from_lower(s, self.factor.noise_cache())?
+        } else {
+            let p =
+                symmetrize(&(self.factor.covariance() - k * innovation.covariance * k.transpose()));
+            ensure_finite(&p, Quantity::Covariance).map_err(|_| Error::NonFiniteResult {
+                quantity: Quantity::Covariance,
+            })?;
+            CholeskyFactor::from_covariance(&p)?
+        };
         self.state = state;
         self.factor = factor;
         Ok(innovation)
@@ -501,6 +602,8 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>>
 struct Prepared<T: Real, const N: usize, const M: usize> {
     innovation: Innovation<T, M>,
     gain: SMatrix<T, N, M>,
+    /// $\hat z$.
+    predicted: SVector<T, M>,
 }
 
 /// [`Error::NonFiniteResult`] for the state unless `x` is finite.

@@ -27,7 +27,11 @@
 //!   P_y = \sum_i W^c_i\\, (g(X_i) - \bar y)(g(X_i) - \bar y)^\mathsf{T},\quad
 //!   C = \sum_i W^c_i\\, (X_i - m)(g(X_i) - \bar y)^\mathsf{T}.$$
 //! The predict of SPEC.md §7.1 is $m^- = \bar y$, $P^- = P_y + Q_d$ with $g = f$; the update
-//! is $\hat z = \bar y$, $S = P_y + R$, $K = C S^{-1}$ with $g = h$.
+//! is $\hat z = \bar y$, $S = P_y + R$, $K = C S^{-1}$ with $g = h$. The
+//! [`SigmaPointFilter`] computes them so in its default [`DenseCovariance`] form; in the
+//! [`SquareRoot`](crate::SquareRoot) form of SPEC.md §6 it propagates the factor
+//! $P = S S^\mathsf{T}$ itself, by rank-one updates with the weighted deviations
+//! ([`SigmaPointForm`]).
 //!
 //! # Example: the unscented transform of a polar-to-Cartesian conversion
 //!
@@ -68,6 +72,7 @@
 
 mod cubature;
 mod filter;
+mod form;
 mod gauss_hermite;
 mod transform;
 mod unscented;
@@ -80,6 +85,7 @@ pub use filter::{
     CubatureKalmanFilter, GaussHermiteKalmanFilter, MeanIteration, PointProcess, PredictedStep,
     SigmaPointFilter, UnscentedKalmanFilter,
 };
+pub use form::{DenseCovariance, SigmaPointForm};
 pub use gauss_hermite::GaussHermite;
 pub use transform::{Transformed, unscented_transform};
 pub use unscented::Unscented;
