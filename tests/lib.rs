@@ -21,3 +21,4 @@ mod recorded_data;
 mod serde;
 mod sigma_point;
 mod sigma_smoother;
+mod sigma_sqrt;

@@ -115,9 +115,9 @@ pub use model::{
 };
 pub use scalar::Real;
 pub use sigma::{
-    Cubature, CubatureKalmanFilter, GaussHermite, GaussHermiteKalmanFilter, MeanIteration,
-    PointProcess, PredictedStep, SigmaPointFilter, SigmaPoints, Transformed, Unscented,
-    UnscentedKalmanFilter, unscented_transform,
+    Cubature, CubatureKalmanFilter, DenseCovariance, GaussHermite, GaussHermiteKalmanFilter,
+    MeanIteration, PointProcess, PredictedStep, SigmaPointFilter, SigmaPointForm, SigmaPoints,
+    Transformed, Unscented, UnscentedKalmanFilter, unscented_transform,
 };
 pub use smoother::sigma_point::{
     SigmaPointRecord, sigma_point_rts_smooth_into, sigma_point_rts_step,
