@@ -51,6 +51,6 @@ pub struct ReadmeDoctests;
 
 /// Everything most users need: `use estim::prelude::*;`.
 pub mod prelude {
-    pub use estim_augment::{AugmentedSystem, ShapingSystem};
+    pub use estim_augment::{AugmentedSystem, NonlinearAugmentedSystem, ShapingSystem};
     pub use estim_core::prelude::*;
 }

@@ -6,6 +6,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod augment;
+mod augment_nonlinear;
 mod baseline;
 mod common;
 mod consistency;

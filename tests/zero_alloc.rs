@@ -294,6 +294,61 @@ fn sigma_point_smoother<T: Real>(steps: usize) -> usize {
     count
 }
 
+/// The nonlinear augmentation (SPEC.md §4, estim-augment's `NonlinearAugmentedSystem`): the
+/// pendulum driven by a Gauss–Markov torque (§4.1, continuous: the Van Loan triple with the
+/// RK4 mean) and a discrete track measured through the pendulum's nonlinear sensor with a
+/// Gauss–Markov bias (§4.2, the bias block discretized by Van Loan at every step), by the
+/// EKF and the UKF. Returns the allocations counted.
+fn nonlinear_augmentation(steps: usize) -> usize {
+    use estim::augment::ShapingSystem;
+    use estim::models::{Pendulum, PendulumSensor};
+    use estim::{Unscented, UnscentedKalmanFilter, VanLoan};
+    let pendulum = Pendulum::new(9.81, 0.1, 1e-3).unwrap();
+    let sensor = PendulumSensor::new(1.0, 0.05).unwrap();
+    let torque = ShapingSystem::gauss_markov(0.3, 0.8).unwrap();
+    let driven: NonlinearAugmentedSystem<f64, _, _, 2, 1, 3> =
+        NonlinearAugmentedSystem::coloured_process_noise(
+            pendulum,
+            *pendulum.noise(),
+            &SMatrix::<f64, 2, 1>::new(0.0, 1.0),
+            &torque,
+        )
+        .unwrap();
+    let driven_sensor = driven.augment_measurement(sensor);
+    let (biased, biased_sensor): (NonlinearAugmentedSystem<f64, _, _, 2, 1, 3>, _) =
+        NonlinearAugmentedSystem::coloured_measurement_noise(
+            DiscreteLinearSystem::new(SMatrix::<f64, 2, 2>::new(1.0, 0.01, 0.0, 1.0)).unwrap(),
+            DiscreteNoise::new(SMatrix::<f64, 2, 2>::new(1e-8, 0.0, 0.0, 1e-6)).unwrap(),
+            sensor,
+            &SMatrix::<f64, 1, 1>::new(0.0025),
+            &ShapingSystem::gauss_markov(0.02, 10.0).unwrap(),
+        )
+        .unwrap();
+    let initial = Estimate::new(
+        SVector::<f64, 3>::new(0.5, 0.0, 0.0),
+        SMatrix::identity() * 0.01,
+    )
+    .unwrap();
+    let mut ekf = KalmanFilter::new(initial);
+    let mut biased_ekf = KalmanFilter::new(initial);
+    let mut ukf = UnscentedKalmanFilter::new(Unscented::classic(), initial).unwrap();
+    let mut sum = 0.0;
+    let count = allocations_in(|| {
+        for k in 0..steps {
+            let z = SVector::<f64, 1>::new((k as f64 * 0.05).sin() * 0.4);
+            ekf.predict(&(driven.system(), driven.noise(), VanLoan), 0.01)
+                .unwrap();
+            sum += ekf.update(&driven_sensor, &z).unwrap().nis;
+            biased_ekf.predict(&biased.process(), 0.01).unwrap();
+            sum += biased_ekf.update(&biased_sensor, &z).unwrap().nis;
+            ukf.predict(&biased.process(), 0.01).unwrap();
+            sum += ukf.update(&biased_sensor, &z).unwrap().nis;
+        }
+    });
+    assert!(sum.is_finite());
+    count
+}
+
 #[test]
 fn predict_and_update_never_allocate() {
     // The counter works: a Vec allocation is seen.
@@ -337,6 +392,10 @@ fn predict_and_update_never_allocate() {
     results.push((
         "UKF, sigma-point RTS, f32",
         sigma_point_smoother::<f32>(500),
+    ));
+    results.push((
+        "nonlinear augmentation, EKF, UKF",
+        nonlinear_augmentation(2_000),
     ));
     for (case, count) in results {
         println!("{case}: {count} allocations");

@@ -16,10 +16,19 @@
 //! - Ready-made shaping systems: [`ShapingSystem::gauss_markov`] (scalar and
 //!   [vector](ShapingSystem::gauss_markov_vector)), [`ShapingSystem::random_walk`],
 //!   [`ShapingSystem::random_constant`] and [`ShapingSystem::second_order_gauss_markov`].
+//! - [`NonlinearAugmentedSystem`]: the same two augmentations for a nonlinear base model
+//!   (any [`SystemModel`], continuous or discrete, with its [`NoiseModel`] and
+//!   [`MeasurementModel`]s), augmented with a linear shaping system:
+//!   $\dot x_1 = f_1(x_1, t) + G_1 H_2 x_2$ (§4.1) or $z = h_1(x_1) + H_2 x_2 + v$ (§4.2),
+//!   with the Jacobians $F = \begin{bmatrix} \partial f_1/\partial x_1 & G_1 H_2 \\\\ 0 & F_2
+//!   \end{bmatrix}$ and $H = [\partial h_1/\partial x_1\ \ H_2]$ where the base has them. Its
+//!   parts ([`AugmentedDynamics`], [`AugmentedNoise`], [`AugmentedMeasurement`]) are
+//!   ordinary models: the EKF linearizes them, a sigma-point filter propagates points
+//!   through them.
 //! - [`Split`]: the one place that knows the block offsets, splitting an augmented estimate
 //!   into $(x_1, x_2, P_{11}, P_{12}, P_{22})$ ([`StateBlocks`]) and back.
 //!
-//! The combinators take and return estim-core's ordinary [`ContinuousLinearSystem`],
+//! The linear combinators take and return estim-core's ordinary [`ContinuousLinearSystem`],
 //! [`ContinuousNoise`] and [`LinearMeasurement`], so every discretizer and filter works on
 //! them unchanged, and they nest: an augmented model is the base of the next augmentation.
 //!
@@ -42,6 +51,9 @@
 //! [`ContinuousLinearSystem`]: estim_core::ContinuousLinearSystem
 //! [`ContinuousNoise`]: estim_core::ContinuousNoise
 //! [`LinearMeasurement`]: estim_core::LinearMeasurement
+//! [`SystemModel`]: estim_core::SystemModel
+//! [`NoiseModel`]: estim_core::NoiseModel
+//! [`MeasurementModel`]: estim_core::MeasurementModel
 #![no_std]
 
 #[cfg(feature = "std")]
@@ -49,8 +61,12 @@ extern crate std;
 
 mod augmented;
 mod blocks;
+mod nonlinear;
 mod shaping;
 
 pub use augmented::AugmentedSystem;
 pub use blocks::{Split, StateBlocks};
+pub use nonlinear::{
+    AugmentedDynamics, AugmentedMeasurement, AugmentedNoise, NonlinearAugmentedSystem,
+};
 pub use shaping::ShapingSystem;

@@ -154,3 +154,58 @@ pub fn nonlinear_predict(theta: f32, dt: f32) -> Result<f32, Error> {
 fn panic(_info: &core::panic::PanicInfo<'_>) -> ! {
     loop {}
 }
+
+/// $\sqrt{p^2 + 100^2}$, through [`Real`] (libm, no `std`).
+fn slant<T: Real>(p: T) -> T {
+    p.hypot(T::lit(100.0))
+}
+
+/// The slant range $\sqrt{p^2 + 100^2}$ to a beacon 100 m above a track (state: position,
+/// velocity): a nonlinear measurement with its Jacobian.
+struct SlantRange {
+    r: SMatrix<f32, 1, 1>,
+}
+
+impl MeasurementModel<f32, 2, 1> for SlantRange {
+    fn measurement(&self, x: &SVector<f32, 2>) -> SVector<f32, 1> {
+        SVector::<f32, 1>::new(slant(x[0]))
+    }
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<f32, 1, 1>> {
+        Lent::Borrowed(&self.r)
+    }
+}
+
+impl MeasurementJacobian<f32, 2, 1> for SlantRange {
+    fn jacobian(&self, x: &SVector<f32, 2>) -> Lent<'_, SMatrix<f32, 1, 2>> {
+        SMatrix::<f32, 1, 2>::new(x[0] / slant(x[0]), 0.0).into()
+    }
+}
+
+/// An EKF in `f32` without `std` on a nonlinear measurement with a Gauss–Markov range bias
+/// (SPEC.md §4.2 with $h_1$ nonlinear, [`NonlinearAugmentedSystem`]): a discrete
+/// constant-velocity track whose bias block is discretized by Van Loan at every step, over
+/// slant ranges `zs`; returns the final bias estimate.
+pub fn biased_slant_range(zs: &[f32]) -> Result<f32, Error> {
+    use estim_augment::NonlinearAugmentedSystem;
+    let dt = 1.0_f32;
+    let sensor = SlantRange {
+        r: SMatrix::<f32, 1, 1>::new(4.0),
+    };
+    let (model, sensor): (NonlinearAugmentedSystem<f32, _, _, 2, 1, 3>, _) =
+        NonlinearAugmentedSystem::coloured_measurement_noise(
+            DiscreteLinearSystem::new(SMatrix::<f32, 2, 2>::new(1.0, dt, 0.0, 1.0))?,
+            DiscreteNoise::new(SMatrix::<f32, 2, 2>::new(1e-4, 0.0, 0.0, 1e-3))?,
+            sensor,
+            &SMatrix::<f32, 1, 1>::new(4.0),
+            &ShapingSystem::gauss_markov(10.0_f32, 600.0)?,
+        )?;
+    let mut kf = KalmanFilter::new(Estimate::new(
+        SVector::<f32, 3>::new(-200.0, 5.0, 0.0),
+        SMatrix::<f32, 3, 3>::from_diagonal(&SVector::<f32, 3>::new(100.0, 1.0, 100.0)),
+    )?);
+    for z in zs {
+        kf.predict(&model.process(), dt)?;
+        kf.update(&sensor, &SVector::<f32, 1>::new(*z))?;
+    }
+    Ok(kf.state()[2])
+}

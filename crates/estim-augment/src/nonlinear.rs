@@ -1,0 +1,751 @@
+//! The augmentation of SPEC.md §4 for a nonlinear base model: $f_1(x_1, t)$ and $h_1(x_1)$
+//! instead of $F_1 x_1$ and $H_1 x_1$, augmented with a linear [`ShapingSystem`].
+//!
+//! The augmented model is a model like any other: [`AugmentedDynamics`] is a
+//! [`SystemModel`] (and a [`SystemJacobian`] when the base system has one),
+//! [`AugmentedNoise`] a [`NoiseModel`], [`AugmentedMeasurement`] a [`MeasurementModel`] (and
+//! a [`MeasurementJacobian`] when the base measurement has one), in the base's own time
+//! domain. The Jacobians have the block structure of SPEC.md §4, assembled by [`Split`].
+
+use crate::{ShapingSystem, Split};
+use estim_core::linalg::{ensure_finite, validate_psd};
+use estim_core::{
+    Continuous, ContinuousLinearSystem, Discretizer, Error, Lent, MeasurementJacobian,
+    MeasurementModel, Method, NoiseModel, Quantity, Real, Step, SystemJacobian, SystemModel,
+    TimeDomain,
+};
+use nalgebra::{SMatrix, SVector};
+
+/// The build error of a wrong augmented state dimension.
+const STATE_SUM: &str = "NonlinearAugmentedSystem<T, S, Q, N1, N2, N>: the augmented state \
+     dimension N must equal N1 + N2 (the base model's states plus the shaping system's)";
+
+/// The white-noise intensity $W_2 = G_2 Q_2 G_2^\mathsf{T}$ of a shaping system, as the
+/// continuous [`NoiseModel`] a [`Discretizer`] takes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Intensity<T: Real, const N: usize>(SMatrix<T, N, N>);
+
+impl<T: Real, const N: usize> NoiseModel<T, N> for Intensity<T, N> {
+    type Domain = Continuous;
+    #[inline]
+    fn covariance(&self, _step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
+        Lent::Borrowed(&self.0)
+    }
+}
+
+/// The shaping system as an augmented model uses it (SPEC.md §4): $F_2$, the intensity
+/// $W_2 = G_2 Q_2 G_2^\mathsf{T}$, and the discretizer that gives $(\Phi_2, Q_{2,d})$ over a
+/// step when the base model is discrete.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ShapingBlock<T: Real, const N2: usize, D> {
+    system: ContinuousLinearSystem<T, N2>,
+    intensity: Intensity<T, N2>,
+    method: D,
+}
+
+impl<T: Real, const N2: usize, D> ShapingBlock<T, N2, D> {
+    fn new<const P2: usize, const M: usize>(
+        shaping: &ShapingSystem<T, N2, P2, M>,
+        method: D,
+    ) -> Self {
+        Self {
+            system: *shaping.system(),
+            intensity: Intensity(*shaping.noise().intensity()),
+            method,
+        }
+    }
+
+    fn with_method<E>(self, method: E) -> ShapingBlock<T, N2, E> {
+        ShapingBlock {
+            system: self.system,
+            intensity: self.intensity,
+            method,
+        }
+    }
+}
+
+impl<T: Real, const N2: usize, D: Discretizer<T>> ShapingBlock<T, N2, D> {
+    /// The shaping block in the time domain `Dom` of the base model: $(F_2, W_2)$, lent, for
+    /// a continuous base; $(\Phi_2, Q_{2,d})$ over `step` from the discretizer for a discrete
+    /// one. A discretization that fails (an overflow, or an invalid `step`) gives matrices
+    /// of NaN, which every filter refuses as non-finite: the trait methods that call this
+    /// cannot return the error.
+    #[inline]
+    fn in_domain<Dom: TimeDomain>(
+        &self,
+        step: Step<T>,
+    ) -> (Lent<'_, SMatrix<T, N2, N2>>, Lent<'_, SMatrix<T, N2, N2>>) {
+        if Dom::CONTINUOUS {
+            return (
+                Lent::Borrowed(self.system.system_matrix()),
+                Lent::Borrowed(&self.intensity.0),
+            );
+        }
+        match self
+            .method
+            .discretize(&self.system, &self.intensity, &SVector::zeros(), step)
+        {
+            Ok(d) => (
+                Lent::Owned(d.transition_matrix.into_owned()),
+                Lent::Owned(d.process_noise.into_owned()),
+            ),
+            Err(_) => {
+                let nan = SMatrix::from_element(T::lit(f64::NAN));
+                (Lent::Owned(nan), Lent::Owned(nan))
+            }
+        }
+    }
+}
+
+/// The augmented $F$ of a continuous base that may be linear (SPEC.md §4), assembled once
+/// when the model is made: `base` is $F_1$ read from the base's dynamics as the columns
+/// $f_1(e_j, 0)$, `full` is $\begin{bmatrix} F_1 & C \\\\ 0 & F_2 \end{bmatrix}$ with it.
+/// [`AugmentedDynamics::jacobian`](SystemJacobian::jacobian) lends `full` whenever the base
+/// lends a Jacobian equal to `base`: then the augmented model is linear, and says so.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LinearPart<T: Real, const N1: usize, const N: usize> {
+    base: SMatrix<T, N1, N1>,
+    full: SMatrix<T, N, N>,
+}
+
+/// The dynamics of a nonlinear model augmented with a shaping system (SPEC.md §4), in the
+/// base's time domain; made by [`NonlinearAugmentedSystem`].
+///
+/// With $x = [x_1;\ x_2]$, for a **continuous** base $\dot x_1 = f_1(x_1, t)$:
+/// $$\dot x = \begin{bmatrix} f_1(x_1, t) + C x_2 \\\\ F_2 x_2 \end{bmatrix},\qquad
+///   \frac{\partial f}{\partial x} = \begin{bmatrix} \partial f_1/\partial x_1 & C \\\\
+///   0 & F_2 \end{bmatrix},$$
+/// and for a **discrete** base $x_{1,k+1} = f_1(x_{1,k})$, with $\Phi_2 = e^{F_2\\,dt}$ from
+/// the discretizer over the step:
+/// $$x_{k+1} = \begin{bmatrix} f_1(x_{1,k}) + C x_{2,k} \\\\ \Phi_2 x_{2,k} \end{bmatrix},
+///   \qquad \frac{\partial f}{\partial x} = \begin{bmatrix} \partial f_1/\partial x_1 & C
+///   \\\\ 0 & \Phi_2 \end{bmatrix}.$$
+/// The coupling is $C = G_1 H_2$ for coloured process noise (SPEC.md §4.1) and $C = 0$ for
+/// coloured measurement noise (SPEC.md §4.2, $F = \mathrm{blkdiag}(F_1, F_2)$). A system
+/// whose base has no Jacobian is still a [`SystemModel`], for the filters that only
+/// propagate points through $f$; with one it is a [`SystemJacobian`] too.
+///
+/// The Jacobian is computed at each call (owned), the base's block at $x_1$ — except that
+/// the augmentation of a linear continuous base is linear and says so as every linear
+/// model does: when the base lends its Jacobian ([`Lent::Borrowed`], a constant $F_1$, as
+/// [`ContinuousLinearSystem`] does) and it equals the $F_1$ read from the base's dynamics
+/// when the model was made, the augmented $F$, assembled then, is lent too. A discretizer
+/// then propagates the mean as $\Phi\hat x$ (SPEC.md §2), exactly as for
+/// [`AugmentedSystem`](crate::AugmentedSystem), instead of integrating it (SPEC.md §7.3).
+/// A discrete base's Jacobian holds $\Phi_2$ of the step and is always owned.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `S`: the base system, a [`SystemModel<T, N1>`](SystemModel).
+/// - `N1`: the base model's state dimension ($x_1$).
+/// - `N2`: the shaping system's state dimension ($x_2$).
+/// - `N`: the augmented state dimension, `N1 + N2`.
+/// - `D`: the [`Discretizer`] of the shaping system for a discrete base (unused for a
+///   continuous one); by default [`Method`] (Van Loan, exact).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AugmentedDynamics<
+    T: Real,
+    S,
+    const N1: usize,
+    const N2: usize,
+    const N: usize,
+    D = Method,
+> {
+    base: S,
+    coupling: Option<SMatrix<T, N1, N2>>,
+    shaping: ShapingBlock<T, N2, D>,
+    linear: Option<LinearPart<T, N1, N>>,
+    states: Split<N1, N2, N>,
+}
+
+impl<T: Real, S, const N1: usize, const N2: usize, const N: usize, D>
+    AugmentedDynamics<T, S, N1, N2, N, D>
+{
+    /// The base system $f_1$.
+    pub fn base(&self) -> &S {
+        &self.base
+    }
+
+    /// The coupling $C = G_1 H_2$ of the shaping state into the base's dynamics (SPEC.md
+    /// §4.1), or `None` when there is none (SPEC.md §4.2: $F = \mathrm{blkdiag}(F_1, F_2)$).
+    pub fn coupling(&self) -> Option<&SMatrix<T, N1, N2>> {
+        self.coupling.as_ref()
+    }
+
+    /// $F_2$, the shaping system's (continuous) system matrix.
+    pub fn shaping_matrix(&self) -> &SMatrix<T, N2, N2> {
+        self.shaping.system.system_matrix()
+    }
+
+    /// The split $x = [x_1;\ x_2]$ of the augmented state (SPEC.md §4).
+    pub fn state_split(&self) -> Split<N1, N2, N> {
+        self.states
+    }
+}
+
+impl<T: Real, S, const N1: usize, const N2: usize, const N: usize, D> SystemModel<T, N>
+    for AugmentedDynamics<T, S, N1, N2, N, D>
+where
+    S: SystemModel<T, N1>,
+    D: Discretizer<T>,
+{
+    type Domain = S::Domain;
+
+    /// $[f_1(x_1) + C x_2;\ F_2 x_2]$ (continuous) or $[f_1(x_1) + C x_2;\ \Phi_2 x_2]$
+    /// (discrete), SPEC.md §4.
+    #[inline]
+    fn dynamics(&self, x: &SVector<T, N>, step: Step<T>) -> SVector<T, N> {
+        let (x1, x2) = self.states.split_rows(x);
+        let mut top = self.base.dynamics(&x1, step);
+        if let Some(c) = &self.coupling {
+            top += c * x2;
+        }
+        let (a2, _) = self.shaping.in_domain::<S::Domain>(step);
+        self.states.stack_rows(&top, &(*a2 * x2))
+    }
+}
+
+impl<T: Real, S, const N1: usize, const N2: usize, const N: usize, D> SystemJacobian<T, N>
+    for AugmentedDynamics<T, S, N1, N2, N, D>
+where
+    S: SystemJacobian<T, N1>,
+    D: Discretizer<T>,
+{
+    /// $\begin{bmatrix} \partial f_1/\partial x_1 & C \\\\ 0 & F_2 \end{bmatrix}$
+    /// (continuous) or with $\Phi_2$ in place of $F_2$ (discrete), SPEC.md §4; owned.
+    #[inline]
+    fn jacobian(&self, x: &SVector<T, N>, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
+        let (x1, _) = self.states.split_rows(x);
+        let j1 = self.base.jacobian(&x1, step);
+        if let (Lent::Borrowed(f1), Some(linear)) = (&j1, &self.linear)
+            && **f1 == linear.base
+        {
+            return Lent::Borrowed(&linear.full);
+        }
+        let (a2, _) = self.shaping.in_domain::<S::Domain>(step);
+        let coupling = self.coupling.unwrap_or_else(SMatrix::zeros);
+        Lent::Owned(
+            self.states
+                .block_matrix(self.states, &j1, &coupling, &SMatrix::zeros(), &a2),
+        )
+    }
+}
+
+/// The process noise of a nonlinear model augmented with a shaping system (SPEC.md §4), in
+/// the base's time domain; made by [`NonlinearAugmentedSystem`]:
+/// $$W = \begin{bmatrix} W_1 & 0 \\\\ 0 & G_2 Q_2 G_2^\mathsf{T} \end{bmatrix}
+///   \quad\text{(continuous)},\qquad
+///   Q_d = \begin{bmatrix} Q_{1,d} & 0 \\\\ 0 & Q_{2,d} \end{bmatrix}\quad\text{(discrete)},$$
+/// $W_1$ (or $Q_{1,d}$) the base noise's [`covariance`](NoiseModel::covariance) for the
+/// step — the white part of the base's own driving noise (SPEC.md §4.1:
+/// $G_1^{\prime} Q_1^{\prime} G_1^{\prime\mathsf{T}}$; §4.2: $G_1 Q_1 G_1^\mathsf{T}$) —
+/// and $Q_{2,d}$ the shaping
+/// system's discrete noise over the step from the discretizer. This is SPEC.md §4's
+/// $G Q G^\mathsf{T}$ with $G = \mathrm{blkdiag}(G_1, G_2)$, $Q = \mathrm{blkdiag}(Q_1, Q_2)$.
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `Q`: the base noise, a [`NoiseModel<T, N1>`](NoiseModel) in the base system's time domain.
+/// - `N1`, `N2`, `N`: as [`AugmentedDynamics`].
+/// - `D`: the [`Discretizer`] of the shaping system for a discrete base.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AugmentedNoise<T: Real, Q, const N1: usize, const N2: usize, const N: usize, D = Method>
+{
+    base: Q,
+    shaping: ShapingBlock<T, N2, D>,
+    states: Split<N1, N2, N>,
+}
+
+impl<T: Real, Q, const N1: usize, const N2: usize, const N: usize, D>
+    AugmentedNoise<T, Q, N1, N2, N, D>
+{
+    /// The base noise.
+    pub fn base(&self) -> &Q {
+        &self.base
+    }
+
+    /// $G_2 Q_2 G_2^\mathsf{T}$, the shaping system's (continuous) noise intensity.
+    pub fn shaping_intensity(&self) -> &SMatrix<T, N2, N2> {
+        &self.shaping.intensity.0
+    }
+}
+
+impl<T: Real, Q, const N1: usize, const N2: usize, const N: usize, D> NoiseModel<T, N>
+    for AugmentedNoise<T, Q, N1, N2, N, D>
+where
+    Q: NoiseModel<T, N1>,
+    D: Discretizer<T>,
+{
+    type Domain = Q::Domain;
+
+    /// $\mathrm{blkdiag}(W_1, G_2 Q_2 G_2^\mathsf{T})$ (continuous) or
+    /// $\mathrm{blkdiag}(Q_{1,d}, Q_{2,d})$ (discrete), SPEC.md §4; owned.
+    #[inline]
+    fn covariance(&self, step: Step<T>) -> Lent<'_, SMatrix<T, N, N>> {
+        let w1 = self.base.covariance(step);
+        let (_, w2) = self.shaping.in_domain::<Q::Domain>(step);
+        Lent::Owned(self.states.block_diagonal(self.states, &w1, &w2))
+    }
+}
+
+/// The coloured part of a measurement (SPEC.md §4.2): $v_1 = H_2 x_2$, and the white noise
+/// that remains, $R$.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ColouredPart<T: Real, const N2: usize, const M: usize> {
+    output: SMatrix<T, M, N2>,
+    remaining: SMatrix<T, M, M>,
+}
+
+/// A measurement $z = h_1(x_1) + v$ of the base state as a measurement of the augmented
+/// state $x = [x_1;\ x_2]$ (SPEC.md §4); made by [`NonlinearAugmentedSystem`].
+///
+/// - Corrupted by coloured noise $v_1 = H_2 x_2$ (SPEC.md §4.2,
+///   [`coloured_measurement_noise`](NonlinearAugmentedSystem::coloured_measurement_noise)):
+///   $$h(x) = h_1(x_1) + H_2 x_2,\qquad
+///   H = \begin{bmatrix} \partial h_1/\partial x_1 & H_2 \end{bmatrix},$$
+///   with the remaining white noise $R$ given explicitly (possibly small, possibly zero).
+/// - Of the base state alone (SPEC.md §4.1,
+///   [`augment_measurement`](NonlinearAugmentedSystem::augment_measurement)):
+///   $h(x) = h_1(x_1)$, $H = [\partial h_1/\partial x_1\ \ 0]$, and the base's own $R$.
+///
+/// The residual is the base's ([`MeasurementModel::residual`]: a bearing stays wrapped).
+/// A measurement whose base has no Jacobian is still a [`MeasurementModel`], for the
+/// sigma-point filters; with one it is a [`MeasurementJacobian`] too (owned, computed at
+/// $x_1$).
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `H`: the base measurement, a [`MeasurementModel<T, N1, M>`](MeasurementModel).
+/// - `N1`, `N2`, `N`: as [`AugmentedDynamics`].
+/// - `M`: the measurement dimension.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AugmentedMeasurement<
+    T: Real,
+    H,
+    const N1: usize,
+    const N2: usize,
+    const N: usize,
+    const M: usize,
+> {
+    base: H,
+    coloured: Option<ColouredPart<T, N2, M>>,
+    states: Split<N1, N2, N>,
+}
+
+impl<T: Real, H, const N1: usize, const N2: usize, const N: usize, const M: usize>
+    AugmentedMeasurement<T, H, N1, N2, N, M>
+{
+    /// The base measurement $h_1$.
+    pub fn base(&self) -> &H {
+        &self.base
+    }
+
+    /// $H_2$, how the shaping state enters the measurement (SPEC.md §4.2), or `None` for a
+    /// measurement of the base state alone.
+    pub fn output_matrix(&self) -> Option<&SMatrix<T, M, N2>> {
+        self.coloured.as_ref().map(|c| &c.output)
+    }
+}
+
+impl<T: Real, H, const N1: usize, const N2: usize, const N: usize, const M: usize>
+    MeasurementModel<T, N, M> for AugmentedMeasurement<T, H, N1, N2, N, M>
+where
+    H: MeasurementModel<T, N1, M>,
+{
+    /// $h_1(x_1) + H_2 x_2$ (SPEC.md §4.2), or $h_1(x_1)$ (SPEC.md §4.1).
+    #[inline]
+    fn measurement(&self, x: &SVector<T, N>) -> SVector<T, M> {
+        let (x1, x2) = self.states.split_rows(x);
+        let mut z = self.base.measurement(&x1);
+        if let Some(c) = &self.coloured {
+            z += c.output * x2;
+        }
+        z
+    }
+
+    /// The remaining white $R$ given to
+    /// [`coloured_measurement_noise`](NonlinearAugmentedSystem::coloured_measurement_noise)
+    /// (SPEC.md §4.2), or the base's own $R$ for a measurement of the base state alone.
+    #[inline]
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<T, M, M>> {
+        match &self.coloured {
+            Some(c) => Lent::Borrowed(&c.remaining),
+            None => self.base.noise_covariance(),
+        }
+    }
+
+    /// The base's residual $z \boxminus \hat z$.
+    #[inline]
+    fn residual(&self, z: &SVector<T, M>, predicted: &SVector<T, M>) -> SVector<T, M> {
+        self.base.residual(z, predicted)
+    }
+}
+
+impl<T: Real, H, const N1: usize, const N2: usize, const N: usize, const M: usize>
+    MeasurementJacobian<T, N, M> for AugmentedMeasurement<T, H, N1, N2, N, M>
+where
+    H: MeasurementJacobian<T, N1, M>,
+{
+    /// $[\partial h_1/\partial x_1\ \ H_2]$ (SPEC.md §4.2) or
+    /// $[\partial h_1/\partial x_1\ \ 0]$ (SPEC.md §4.1); owned.
+    #[inline]
+    fn jacobian(&self, x: &SVector<T, N>) -> Lent<'_, SMatrix<T, M, N>> {
+        let (x1, _) = self.states.split_rows(x);
+        let h1 = self.base.jacobian(&x1);
+        let h2 = self.coloured.map_or_else(SMatrix::zeros, |c| c.output);
+        Lent::Owned(self.states.stack_columns(&h1, &h2))
+    }
+}
+
+/// A nonlinear model whose state has been augmented with a linear shaping system's
+/// (SPEC.md §4): the base $f_1(x_1, t)$ (or $x_{1,k+1} = f_1(x_{1,k})$), with its noise and
+/// measurements, becomes a model of $x = [x_1;\ x_2]$ driven by white noise again — an
+/// [`AugmentedDynamics`] ([`system`](Self::system)), an [`AugmentedNoise`]
+/// ([`noise`](Self::noise)) and [`AugmentedMeasurement`]s — that the Kalman filter (the EKF)
+/// and the sigma-point filters take unchanged.
+///
+/// - [`coloured_process_noise`](Self::coloured_process_noise) (SPEC.md §4.1): the base is
+///   driven by the coloured noise $w_1 = H_2 x_2$ through $G_1$:
+///   $$\dot x_1 = f_1(x_1, t) + G_1 H_2 x_2 + (\text{white}),\quad \dot x_2 = F_2 x_2 + G_2 w_2,
+///   \qquad F = \begin{bmatrix} \partial f_1/\partial x_1 & G_1 H_2 \\\\ 0 & F_2
+///   \end{bmatrix}.$$
+/// - [`coloured_measurement_noise`](Self::coloured_measurement_noise) (SPEC.md §4.2): a
+///   measurement of the base is corrupted by $v_1 = H_2 x_2$:
+///   $$z = h_1(x_1) + H_2 x_2 + v,\qquad F = \mathrm{blkdiag}(\partial f_1/\partial x_1,
+///   F_2),\qquad H = \begin{bmatrix} \partial h_1/\partial x_1 & H_2 \end{bmatrix}.$$
+///
+/// The noise is $\mathrm{blkdiag}(W_1, G_2 Q_2 G_2^\mathsf{T})$ ([`AugmentedNoise`]).
+///
+/// **Time domains.** The augmented model is in the base's domain. A continuous base gives
+/// a continuous model: predict with `(model.system(), model.noise(), discretizer)`, as any
+/// continuous model (SPEC.md §2). A discrete base gives a discrete model, whose shaping
+/// block is discretized over each step's `dt` by the model's discretizer `D` (by default
+/// [`Method::VanLoan`], exact: $\Phi_2 = e^{F_2 dt}$, $Q_{2,d}$ the exact integral; choose
+/// another with [`with_discretizer`](Self::with_discretizer)): predict with
+/// `(model.system(), model.noise())`. In discrete time the coloured sample $H_2 x_{2,k}$ drives
+/// the base as an input over the step, $x_{1,k+1} = f_1(x_{1,k}) + G_1 H_2 x_{2,k}$, so $G_1$
+/// is then the discrete input matrix (SPEC.md §1's discrete model).
+///
+/// A linear continuous base gives the model of [`AugmentedSystem`](crate::AugmentedSystem),
+/// bit for bit: the same $F$, lent as a linear model's is (see [`AugmentedDynamics`]), the
+/// same intensity $G Q G^\mathsf{T}$ and the same $H$ and $R$. The measurement Jacobians
+/// and, for a nonlinear or discrete base, $F$ are computed at each call (owned).
+/// Augmentations nest: [`system`](Self::system) and
+/// [`noise`](Self::noise) are the base of the next one, and a measurement of this model
+/// lifts with that one's [`augment_measurement`](Self::augment_measurement).
+///
+/// ```
+/// use estim_augment::{NonlinearAugmentedSystem, ShapingSystem};
+/// use estim_core::prelude::*;
+/// use nalgebra::{Matrix2, Matrix2x1, Matrix3, Vector2, Vector3};
+///
+/// /// Range and bearing from the origin to a point (x, y); the bearing wraps.
+/// struct RangeBearing {
+///     r: Matrix2<f64>,
+/// }
+/// impl MeasurementModel<f64, 2, 2> for RangeBearing {
+///     fn measurement(&self, x: &SVector<f64, 2>) -> SVector<f64, 2> {
+///         Vector2::new(x[0].hypot(x[1]), x[1].atan2(x[0]))
+///     }
+///     fn noise_covariance(&self) -> Lent<'_, Matrix2<f64>> {
+///         Lent::Borrowed(&self.r)
+///     }
+/// }
+/// impl MeasurementJacobian<f64, 2, 2> for RangeBearing {
+///     fn jacobian(&self, x: &SVector<f64, 2>) -> Lent<'_, Matrix2<f64>> {
+///         let r2 = x[0] * x[0] + x[1] * x[1];
+///         let r = r2.sqrt();
+///         Matrix2::new(x[0] / r, x[1] / r, -x[1] / r2, x[0] / r2).into()
+///     }
+/// }
+///
+/// // A fixed point (discrete, x_{k+1} = x_k) seen by a radar whose range has a
+/// // Gauss–Markov bias b (σ = 10 m, τ = 60 s): state [x, y, b].
+/// let still = DiscreteLinearSystem::new(Matrix2::identity())?;
+/// let no_noise = DiscreteNoise::new(Matrix2::zeros())?;
+/// let gm = ShapingSystem::gauss_markov(10.0, 60.0)?;
+/// let range_bias = ShapingSystem::new(*gm.system(), *gm.noise(), Matrix2x1::new(1.0, 0.0))?;
+/// let radar = RangeBearing { r: Matrix2::new(4.0, 0.0, 0.0, 1e-6) };
+/// let (model, sensor): (NonlinearAugmentedSystem<f64, _, _, 2, 1, 3>, _) =
+///     NonlinearAugmentedSystem::coloured_measurement_noise(
+///         still, no_noise, radar, &Matrix2::new(4.0, 0.0, 0.0, 1e-6), &range_bias,
+///     )?;
+/// let z = sensor.measurement(&Vector3::new(300.0, 400.0, 12.0));
+/// assert_eq!(z[0], 512.0); // √(300² + 400²) + b
+/// let mut ekf = KalmanFilter::new(Estimate::new(
+///     Vector3::new(290.0, 410.0, 0.0),
+///     Matrix3::from_diagonal(&Vector3::new(400.0, 400.0, 100.0)),
+/// )?);
+/// ekf.predict(&model.process(), 1.0)?;
+/// ekf.update(&sensor, &z)?;
+/// assert!(ekf.covariance()[(2, 2)] < 100.0);
+/// # Ok::<(), estim_core::Error>(())
+/// ```
+///
+/// # Generic parameters
+/// - `T`: the scalar.
+/// - `S`: the base system, a [`SystemModel<T, N1>`](SystemModel) (continuous or discrete; a
+///   [`SystemJacobian`] too for the filters that linearize).
+/// - `Q`: the base's white process noise, a [`NoiseModel<T, N1>`](NoiseModel) in the same domain.
+/// - `N1`: the base model's state dimension ($x_1$).
+/// - `N2`: the shaping system's state dimension ($x_2$).
+/// - `N`: the augmented state dimension; must equal `N1 + N2` (checked when the model is
+///   built: a wrong sum fails `cargo build`).
+/// - `D`: the [`Discretizer`] of the shaping system for a discrete base; by default
+///   [`Method`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NonlinearAugmentedSystem<
+    T: Real,
+    S,
+    Q,
+    const N1: usize,
+    const N2: usize,
+    const N: usize,
+    D = Method,
+> {
+    system: AugmentedDynamics<T, S, N1, N2, N, D>,
+    noise: AugmentedNoise<T, Q, N1, N2, N, D>,
+}
+
+impl<T: Real, S, Q, const N1: usize, const N2: usize, const N: usize>
+    NonlinearAugmentedSystem<T, S, Q, N1, N2, N>
+where
+    S: SystemModel<T, N1>,
+    Q: NoiseModel<T, N1, Domain = S::Domain>,
+{
+    /// Augments for **coloured process noise** (SPEC.md §4.1). The base
+    /// $\dot x_1 = f_1(x_1, t) + G_1 w_1 + (\text{white})$ (`system`; `coloured_input`
+    /// $= G_1$; `white_noise`, the intensity of the base's own white noise, or its
+    /// $Q_{1,d}$ for a discrete base) is driven by the coloured noise $w_1 = H_2 x_2$, output
+    /// of `shaping` $\dot x_2 = F_2 x_2 + G_2 w_2$. The augmented model:
+    /// $$f(x) = \begin{bmatrix} f_1(x_1, t) + G_1 H_2 x_2 \\\\ F_2 x_2 \end{bmatrix},\quad
+    ///   F = \begin{bmatrix} \partial f_1/\partial x_1 & G_1 H_2 \\\\ 0 & F_2 \end{bmatrix},
+    ///   \quad W = \begin{bmatrix} W_1 & 0 \\\\ 0 & G_2 Q_2 G_2^\mathsf{T} \end{bmatrix}.$$
+    /// A base without white noise of its own passes a zero noise
+    /// (`ContinuousNoise::new(SMatrix::zeros(), SMatrix::zeros())` with no inputs, or a zero
+    /// `DiscreteNoise`) and gets SPEC.md's $G = [0;\ G_2]$. Measurements of the base become
+    /// $H = [\partial h_1/\partial x_1\ \ 0]$ through
+    /// [`augment_measurement`](Self::augment_measurement).
+    ///
+    /// # Generic parameters
+    /// - `P2`: the shaping system's white-noise inputs $w_2$.
+    /// - `M`: the dimension of the coloured noise $w_1$.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] (for [`Quantity::NoiseShaping`]) if `coloured_input` is not
+    /// finite; [`Error::NonFinite`] (for [`Quantity::TransitionMatrix`]) if $G_1 H_2$
+    /// overflows (as in the linear [`AugmentedSystem`](crate::AugmentedSystem)).
+    pub fn coloured_process_noise<const P2: usize, const M: usize>(
+        system: S,
+        white_noise: Q,
+        coloured_input: &SMatrix<T, N1, M>,
+        shaping: &ShapingSystem<T, N2, P2, M>,
+    ) -> Result<Self, Error> {
+        // The sum, checked here so that the compiler's note points at the caller's line.
+        const { assert!(N == N1 + N2, "{}", STATE_SUM) };
+        ensure_finite(coloured_input, Quantity::NoiseShaping)?;
+        let coupling = coloured_input * shaping.output_matrix();
+        ensure_finite(&coupling, Quantity::TransitionMatrix)?;
+        Ok(Self::assemble(system, white_noise, Some(coupling), shaping))
+    }
+
+    /// Augments for **coloured measurement noise** (SPEC.md §4.2). The base
+    /// $\dot x_1 = f_1(x_1, t) + (\text{white})$ (`system`, `noise`) is measured as
+    /// $z = h_1(x_1) + v_1 + v$ (`measurement` $= h_1$), where $v_1 = H_2 x_2$ is the
+    /// coloured output of `shaping` and $v \sim \mathcal N(0, R)$ is the white noise that
+    /// remains (`remaining_noise_covariance` $= R$). Returns the augmented model,
+    /// $$f(x) = \begin{bmatrix} f_1(x_1, t) \\\\ F_2 x_2 \end{bmatrix},\quad
+    ///   F = \begin{bmatrix} \partial f_1/\partial x_1 & 0 \\\\ 0 & F_2 \end{bmatrix},\quad
+    ///   W = \begin{bmatrix} W_1 & 0 \\\\ 0 & G_2 Q_2 G_2^\mathsf{T} \end{bmatrix},$$
+    /// and the measurement $h(x) = h_1(x_1) + H_2 x_2$,
+    /// $H = [\partial h_1/\partial x_1\ \ H_2]$, with noise $R$.
+    ///
+    /// $R$ is explicit and never assumed, as SPEC.md §4.2 says: the base measurement's own
+    /// [`noise_covariance`](MeasurementModel::noise_covariance) is **not** used (it
+    /// typically describes the whole error as white; after augmentation only the
+    /// remainder is). $R$ may be tiny, and it may be zero, in which case
+    /// $S = H P H^\mathsf{T} + R$ can become singular (once the filter knows
+    /// $h_1(x_1) + v_1$ exactly); the filter's update then returns
+    /// [`Error::NotPositiveDefinite`] and leaves its state as it was, never NaN (SPEC.md
+    /// §4.2). A small positive $R$ avoids it.
+    ///
+    /// # Generic parameters
+    /// - `H`: the base measurement, a [`MeasurementModel<T, N1, M>`](MeasurementModel).
+    /// - `P2`: the shaping system's white-noise inputs $w_2$.
+    /// - `M`: the measurement dimension.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`], [`Error::NotSymmetric`], [`Error::NegativeDiagonal`] or
+    /// [`Error::NotPositiveDefinite`] for $R$ (for [`Quantity::MeasurementNoise`]: it must
+    /// be finite, symmetric and positive semi-definite).
+    #[allow(clippy::type_complexity)]
+    pub fn coloured_measurement_noise<H, const P2: usize, const M: usize>(
+        system: S,
+        noise: Q,
+        measurement: H,
+        remaining_noise_covariance: &SMatrix<T, M, M>,
+        shaping: &ShapingSystem<T, N2, P2, M>,
+    ) -> Result<(Self, AugmentedMeasurement<T, H, N1, N2, N, M>), Error>
+    where
+        H: MeasurementModel<T, N1, M>,
+    {
+        // The sum, checked here so that the compiler's note points at the caller's line.
+        const { assert!(N == N1 + N2, "{}", STATE_SUM) };
+        let remaining = validate_psd(
+            remaining_noise_covariance,
+            T::default_epsilon().sqrt(),
+            Quantity::MeasurementNoise,
+        )?;
+        let model = Self::assemble(system, noise, None, shaping);
+        let sensor = AugmentedMeasurement {
+            base: measurement,
+            coloured: Some(ColouredPart {
+                output: *shaping.output_matrix(),
+                remaining,
+            }),
+            states: model.system.states,
+        };
+        Ok((model, sensor))
+    }
+
+    /// The common part, after the dimension check: the two halves with the shaping block
+    /// and the default discretizer.
+    fn assemble<const P2: usize, const M: usize>(
+        system: S,
+        noise: Q,
+        coupling: Option<SMatrix<T, N1, N2>>,
+        shaping: &ShapingSystem<T, N2, P2, M>,
+    ) -> Self {
+        let states = Split::<N1, N2, N>::checked_by_caller();
+        let block = ShapingBlock::new(shaping, Method::default());
+        let linear = if <S::Domain as TimeDomain>::CONTINUOUS {
+            // F₁ as the base's dynamics see it, column j = f₁(e_j, 0): the base's F₁ exactly
+            // if it is linear (F e_j adds only zeros to column j), and unused otherwise.
+            let at = Step {
+                t: T::zero(),
+                dt: T::zero(),
+            };
+            let mut f1 = SMatrix::<T, N1, N1>::zeros();
+            for j in 0..N1 {
+                let unit =
+                    SVector::<T, N1>::from_fn(|i, _| if i == j { T::one() } else { T::zero() });
+                let column = system.dynamics(&unit, at);
+                f1.set_column(j, &column);
+            }
+            let full = states.block_matrix(
+                states,
+                &f1,
+                &coupling.unwrap_or_else(SMatrix::zeros),
+                &SMatrix::zeros(),
+                shaping.system().system_matrix(),
+            );
+            Some(LinearPart { base: f1, full })
+        } else {
+            None
+        };
+        Self {
+            system: AugmentedDynamics {
+                base: system,
+                coupling,
+                shaping: block,
+                linear,
+                states,
+            },
+            noise: AugmentedNoise {
+                base: noise,
+                shaping: block,
+                states,
+            },
+        }
+    }
+}
+
+impl<T: Real, S, Q, const N1: usize, const N2: usize, const N: usize, D>
+    NonlinearAugmentedSystem<T, S, Q, N1, N2, N, D>
+{
+    /// The same model with the shaping system discretized by `method` for a discrete base
+    /// (a continuous base is discretized as a whole by the filter's discretizer, and this
+    /// changes nothing for it).
+    pub fn with_discretizer<E: Discretizer<T> + Clone>(
+        self,
+        method: E,
+    ) -> NonlinearAugmentedSystem<T, S, Q, N1, N2, N, E> {
+        NonlinearAugmentedSystem {
+            system: AugmentedDynamics {
+                base: self.system.base,
+                coupling: self.system.coupling,
+                shaping: self.system.shaping.with_method(method.clone()),
+                linear: self.system.linear,
+                states: self.system.states,
+            },
+            noise: AugmentedNoise {
+                base: self.noise.base,
+                shaping: self.noise.shaping.with_method(method),
+                states: self.noise.states,
+            },
+        }
+    }
+
+    /// The augmented dynamics $f$ (and its Jacobian $F$ or $\Phi$).
+    pub fn system(&self) -> &AugmentedDynamics<T, S, N1, N2, N, D> {
+        &self.system
+    }
+
+    /// The augmented white process noise.
+    pub fn noise(&self) -> &AugmentedNoise<T, Q, N1, N2, N, D> {
+        &self.noise
+    }
+
+    /// `(system, noise)` by reference: for a discrete base, the filter's
+    /// [`ProcessModel`](estim_core::ProcessModel) as it is; for a continuous one, add the
+    /// discretizer, `(model.system(), model.noise(), VanLoan)`.
+    #[allow(clippy::type_complexity)]
+    pub fn process(
+        &self,
+    ) -> (
+        &AugmentedDynamics<T, S, N1, N2, N, D>,
+        &AugmentedNoise<T, Q, N1, N2, N, D>,
+    ) {
+        (&self.system, &self.noise)
+    }
+
+    /// `(system, noise)`, e.g. as the base of a further augmentation.
+    #[allow(clippy::type_complexity)]
+    pub fn into_parts(
+        self,
+    ) -> (
+        AugmentedDynamics<T, S, N1, N2, N, D>,
+        AugmentedNoise<T, Q, N1, N2, N, D>,
+    ) {
+        (self.system, self.noise)
+    }
+
+    /// The split $x = [x_1;\ x_2]$ of the augmented state: split an estimate into
+    /// $(x_1, x_2, P_{11}, P_{12}, P_{22})$ with
+    /// [`split_estimate`](Split::split_estimate), or assemble the initial one with
+    /// [`concat_estimate`](Split::concat_estimate).
+    pub fn state_split(&self) -> Split<N1, N2, N> {
+        self.system.states
+    }
+
+    /// A measurement of the base state as a measurement of the augmented state
+    /// (SPEC.md §4.1): $h(x) = h_1(x_1)$, $H = [\partial h_1/\partial x_1\ \ 0]$, the base's
+    /// own $R$ and residual.
+    pub fn augment_measurement<H, const M: usize>(
+        &self,
+        base: H,
+    ) -> AugmentedMeasurement<T, H, N1, N2, N, M> {
+        AugmentedMeasurement {
+            base,
+            coloured: None,
+            states: self.system.states,
+        }
+    }
+
+    /// An input matrix of the base state as one of the augmented state (SPEC.md §4.1):
+    /// $\begin{bmatrix} G_1 \\\\ 0 \end{bmatrix}$ — the `coloured_input` when this model is the
+    /// base of a further [`coloured_process_noise`](Self::coloured_process_noise).
+    pub fn augment_input<const K: usize>(&self, base: &SMatrix<T, N1, K>) -> SMatrix<T, N, K> {
+        self.system.states.stack_rows(base, &SMatrix::zeros())
+    }
+}
