@@ -18,4 +18,5 @@ mod integrate;
 mod kalman;
 mod recorded_data;
 mod serde;
+mod sigma_consistency;
 mod sigma_point;

@@ -9,11 +9,21 @@
 //!   [`MeasurementModel`](estim_core::MeasurementModel), so the
 //!   [`KalmanFilter`](estim_core::KalmanFilter) running them is the extended Kalman filter;
 //! - [`constant_velocity_2d`]: planar constant-velocity motion with white acceleration,
-//!   discretized exactly (SPEC.md §2, the double integrator per axis).
+//!   discretized exactly (SPEC.md §2, the double integrator per axis);
+//! - [`AttitudeState`], [`GyroNoise`], [`GyroPropagation`] and [`DirectionSensor`]: a
+//!   gyro-driven attitude with a gyro bias on the manifold of unit quaternions × ℝ³ (SPEC.md
+//!   §7.2), with its Jacobians for the EKF and as a
+//!   [`PointProcess`](estim_core::PointProcess) for the sigma-point filters, observed
+//!   through reference directions (gravity, the magnetic field); [`RigidBody`], a
+//!   torque-free tumbling body to simulate its truth.
 #![no_std]
 
+mod attitude;
 mod pendulum;
 mod tracking;
 
+pub use attitude::{
+    AttitudeState, DirectionSensor, GyroNoise, GyroPropagation, RigidBody, so3_right_jacobian,
+};
 pub use pendulum::{Pendulum, PendulumSensor};
 pub use tracking::constant_velocity_2d;
