@@ -20,6 +20,7 @@ mod iterated;
 mod kalman;
 mod recorded_data;
 mod serde;
+mod sigma_consistency;
 mod sigma_point;
 mod sigma_smoother;
 mod sigma_sqrt;
