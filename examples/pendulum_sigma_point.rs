@@ -27,10 +27,9 @@
 //!   (SPEC.md §7.1: $m^- = \sum W_i f(X_i)$,
 //!   $P^- = \sum W_i (f(X_i) - m^-)(\cdot)^\mathsf{T} + Q_d$, $K = C S^{-1}$,
 //!   $P^+ = P^- - KSK^\mathsf{T}$);
-//! - the smoothers: the EKF's RTS smoother (`ForwardPass` + `rts_smooth`); the columns of
-//!   the sigma-point filters' smoothers are kept for the sigma-point RTS smoother
-//!   ($D = C_{k+1}(P^-\_{k+1})^{-1}$, SPEC.md §7.1), whose inputs — each predict's
-//!   `PredictedStep` with its cross covariance — are recorded already.
+//! - the smoothers: the EKF's RTS smoother (`ForwardPass` + `rts_smooth`) and, for each
+//!   sigma-point filter, the sigma-point RTS smoother (`sigma_point_rts_smooth` on
+//!   `SigmaPointRecord`s: $D = C_{k+1}(P^-\_{k+1})^{-1}$, SPEC.md §7.1).
 //!
 //! **Table**: over K runs (default 200), the RMS errors over runs and steps, and the mean
 //! NEES over runs and steps against the two-sided 95 % interval of one step's average over
@@ -53,7 +52,8 @@ use estim::models::{Pendulum, PendulumSensor};
 use estim::nalgebra::{Vector1, Vector2};
 use estim::prelude::*;
 use estim::{
-    Cubature, GaussHermite, PointProcess, PredictedStep, SigmaPointFilter, SigmaPoints, Unscented,
+    Cubature, GaussHermite, PointProcess, SigmaPointFilter, SigmaPointRecord, SigmaPoints,
+    Unscented, sigma_point_rts_smooth,
 };
 use plot::{BoxError, Panel, Rgb, draw, series};
 use rand_chacha::ChaCha8Rng;
@@ -131,24 +131,6 @@ fn simulate(
     Ok(out)
 }
 
-/// What a sigma-point filter records for its smoother: each predict's output (the
-/// predicted estimate and the cross covariance $C_{k+1}$) and the filtered estimate.
-#[derive(Clone, Copy)]
-struct SigmaRecord {
-    /// The predict that led here (none for the prior): read by the smoother once it lands.
-    #[allow(dead_code)]
-    step: Option<PredictedStep<f64, 2>>,
-    filtered: Estimate<f64, 2>,
-}
-
-/// The sigma-point RTS smoother's place (SPEC.md §7.1, Särkkä 2008):
-/// $D_k = C_{k+1}(P^-\_{k+1})^{-1}$, $\hat x^s_k = \hat x^+\_k + D_k(\hat x^s_{k+1} - \hat x^-\_{k+1})$,
-/// $P^s_k = P^+\_k + D_k(P^s_{k+1} - P^-\_{k+1})D_k^\mathsf{T}$. It is being written in the
-/// library; until then there is nothing to report, and the table shows "—".
-fn sigma_point_smoother(_records: &[SigmaRecord]) -> Option<Result<Vec<Estimate<f64, 2>>, Error>> {
-    None
-}
-
 /// The filters compared.
 #[derive(Clone, Copy, PartialEq)]
 enum Kind {
@@ -208,23 +190,24 @@ impl Problem<'_> {
     /// A sigma-point filter with `rule`, recording what its smoother will need.
     fn sigma<S: SigmaPoints<f64, 2>>(&self, rule: S, rec: &Recording) -> Result<Output, BoxError> {
         let mut filter = SigmaPointFilter::new(rule, self.initial)?;
+        // What the sigma-point RTS smoother needs (SPEC.md §7.1, Särkkä 2008): each predict's
+        // output (the predicted estimate and the cross covariance C_{k+1}) and the filtered
+        // estimate.
         let mut records = Vec::with_capacity(STEPS + 1);
-        records.push(SigmaRecord {
-            step: None,
-            filtered: filter.estimate(),
-        });
+        records.push(SigmaPointRecord::initial(filter.time(), filter.estimate()));
         for z in &rec.measurements {
             let step = filter.predict(self.pendulum, DT)?;
             if let Some(z) = z {
                 filter.update(self.sensor, z)?;
             }
-            records.push(SigmaRecord {
-                step: Some(step),
-                filtered: filter.estimate(),
-            });
+            records.push(SigmaPointRecord::from_step(
+                filter.time(),
+                &step,
+                filter.estimate(),
+            ));
         }
         let start = Instant::now();
-        let smoothed = sigma_point_smoother(&records).transpose()?;
+        let smoothed = Some(sigma_point_rts_smooth(&records)?);
         let seconds = start.elapsed().as_secs_f64();
         Ok(Output {
             filtered: records.iter().map(|r| r.filtered).collect(),
@@ -432,7 +415,7 @@ fn main() -> Result<(), BoxError> {
         );
     }
     println!(
-        "smoothers: the EKF's RTS smoother (rts_smooth); the sigma-point RTS smoother's columns are kept for it (not yet in the library). cost: {} runs replayed, release build; indicative",
+        "smoothers: the EKF's RTS smoother (rts_smooth) and the sigma-point RTS smoother (sigma_point_rts_smooth). cost: {} runs replayed, release build; indicative",
         kept.len()
     );
 

@@ -10,11 +10,11 @@
 //! deterministic; the printed figures are the ones the bounds were checked against. Sizes
 //! keep the file at a few seconds in the test profile (the workspace at opt-level 1).
 
-use estim::consistency::{AcceptanceInterval, FilterUnderTest, KalmanStep, MonteCarlo, run_rng};
+use estim::consistency::{AcceptanceInterval, KalmanStep, MonteCarlo, SigmaStep, run_rng};
 use estim::models::{
     AttitudeState, DirectionSensor, GyroNoise, GyroPropagation, Pendulum, PendulumSensor, RigidBody,
 };
-use estim::nalgebra::{Quaternion, SVector, UnitQuaternion, Vector1, Vector2, Vector3, Vector4};
+use estim::nalgebra::{Quaternion, SVector, UnitQuaternion, Vector2, Vector3, Vector4};
 use estim::prelude::*;
 use estim::{Cubature, GaussHermite, SigmaPointFilter, SigmaPoints, Unscented};
 use rand_chacha::ChaCha8Rng;
@@ -22,25 +22,6 @@ use rand_distr::{Distribution, StandardNormal};
 
 // ---------------------------------------------------------------------------------------
 // The pendulum, through the Monte Carlo harness of estim-consistency
-
-/// A sigma-point filter on the pendulum as the harness drives it.
-struct SigmaStep<S: SigmaPoints<f64, 2>> {
-    filter: SigmaPointFilter<f64, 2, S>,
-    pendulum: Pendulum<f64>,
-    sensor: PendulumSensor<f64>,
-}
-
-impl<S: SigmaPoints<f64, 2>> FilterUnderTest<f64, 2, 1> for SigmaStep<S> {
-    fn predict(&mut self, dt: f64) -> Result<(), Error> {
-        self.filter.predict(&self.pendulum, dt).map(|_| ())
-    }
-    fn update(&mut self, z: &Vector1<f64>) -> Result<Innovation<f64, 1>, Error> {
-        self.filter.update(&self.sensor, z)
-    }
-    fn estimate(&self) -> Estimate<f64, 2> {
-        self.filter.estimate()
-    }
-}
 
 /// The pendulum of the example (g/L = 9.81 1/s², c = 0.1 1/s, q = 0.05 rad²/s³, z = L sin θ
 /// with L = 1 m, σ = 0.05 m, dt = 0.05 s) with a measurement every `every` steps from the
@@ -71,14 +52,8 @@ fn pendulum_nees(case: &PendulumCase) -> (Vec<(&'static str, f64, f64)>, Accepta
         pendulum: Pendulum<f64>,
         sensor: PendulumSensor<f64>,
     ) -> estim::consistency::Report {
-        mc.run(|x0| {
-            Ok(SigmaStep {
-                filter: SigmaPointFilter::new(rule, *x0)?,
-                pendulum,
-                sensor,
-            })
-        })
-        .unwrap()
+        mc.run(|x0| SigmaStep::new(rule, *x0, pendulum, sensor))
+            .unwrap()
     }
     let reports = [
         (
