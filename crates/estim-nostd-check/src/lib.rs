@@ -182,7 +182,7 @@ impl MeasurementJacobian<f32, 2, 1> for SlantRange {
 }
 
 /// An EKF in `f32` without `std` on a nonlinear measurement with a Gauss–Markov range bias
-/// (SPEC.md §4.2 with $h_1$ nonlinear, [`NonlinearAugmentedSystem`]): a discrete
+/// (SPEC.md §4.2 with $h_1$ nonlinear, [`NonlinearAugmentedSystem`](estim_augment::NonlinearAugmentedSystem)): a discrete
 /// constant-velocity track whose bias block is discretized by Van Loan at every step, over
 /// slant ranges `zs`; returns the final bias estimate.
 pub fn biased_slant_range(zs: &[f32]) -> Result<f32, Error> {
