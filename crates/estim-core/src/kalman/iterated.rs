@@ -270,6 +270,8 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// # Errors
     /// As [`update`](Self::update); [`Error::NonFinite`] for a non-finite `about`. The
     /// filter is then unchanged.
+    // Only the iterated smoother (`alloc`) relinearizes a whole step.
+    #[cfg_attr(not(feature = "alloc"), allow(dead_code))]
     pub(crate) fn update_about<H, const M: usize>(
         &mut self,
         model: &H,
@@ -291,6 +293,8 @@ impl<T: Real, const N: usize, F: CovarianceForm> KalmanFilter<T, N, F> {
     /// # Errors
     /// As [`predict`](Self::predict); [`Error::NonFinite`] for a non-finite `about`. The
     /// filter is then unchanged.
+    // Only the iterated smoother (`alloc`) relinearizes a whole step.
+    #[cfg_attr(not(feature = "alloc"), allow(dead_code))]
     pub(crate) fn predict_about<'p, P: ProcessModel<T, N> + ?Sized>(
         &mut self,
         process: &'p P,

@@ -70,8 +70,8 @@ impl<T: Real, const N: usize> Unscented<T, N> {
     /// # Errors
     /// [`Error::InvalidParameter`] naming the parameter:
     /// - `alpha` if it is not finite and $> 0$, or if $n + \lambda = \alpha^2 (n + \kappa)$
-    ///   is not $> 0$ and finite in `T`, or a weight is not finite (an $\alpha$ so small or
-    ///   so large that these underflow or overflow);
+    ///   is not $> 0$ and finite in `T`, or a weight is not finite or not a normal number
+    ///   (an $\alpha$ so small or so large that these underflow or overflow);
     /// - `beta` if it is not finite, or makes $W^c_0$ overflow;
     /// - `kappa` if it is not finite or $n + \kappa \le 0$ (then $n + \lambda \le 0$: no real
     ///   points).
@@ -95,7 +95,11 @@ impl<T: Real, const N: usize> Unscented<T, N> {
         if !(spread_squared > T::zero()
             && spread_squared.is_finite()
             && rule.weight.is_finite()
-            && rule.mean_weight_0.is_finite())
+            && rule.mean_weight_0.is_finite()
+            // W_i = 1/(2(n + λ)) must carry full precision: a subnormal weight (α near
+            // the overflow of α²) no longer integrates the second moments.
+            && ((spread_squared + spread_squared) * rule.weight - T::one()).abs()
+                <= T::default_epsilon() * T::lit(4.0))
         {
             return Err(invalid(
                 "alpha",
