@@ -16,7 +16,8 @@
 //! Usage of the binary itself: `instructions IMPL TYPE CASE STEPS` with IMPL one of the
 //! criterion subjects ([`IMPLS`]: the Kalman family `estim-joseph`, `estim-ud`,
 //! `estim-sqrt`, each also with `-selector`, `baseline-joseph`, `baseline-ud`,
-//! `baseline-sqrt`, `baseline-rank2m`, `adskalman`, `multicalc`; the sigma-point family
+//! `baseline-sqrt`, each also with `-proof` (the library's proof of every reported
+//! covariance), `baseline-rank2m`, `adskalman`, `multicalc`; the sigma-point family
 //! `ukf`, `ckf`, `sr-ukf`, and `ghkf` at n = 3 only, whose EKF is `estim-joseph`), TYPE
 //! `f64` or `f32`, CASE `n3m1`, `n6m3` or `n15m6`; it runs STEPS steps of predict+update
 //! (or, with a fifth argument `predict` or `update`, of that call alone). The 3-D INS/GNSS
@@ -45,8 +46,9 @@ mod sigma;
 use estim::nalgebra::{Const, DimMin};
 use estim::prelude::{Joseph, Real, SquareRoot, Ud};
 use kalman::{
-    AdsSubject, BaselineJoseph, BaselineJosephProof, BaselineRank2m, BaselineSqrt, BaselineUd,
-    EstimJoseph, EstimSelectorSubject, EstimSqrt, EstimUd, MulticalcSubject, Subject,
+    AdsSubject, BaselineJoseph, BaselineJosephProof, BaselineRank2m, BaselineSqrt,
+    BaselineSqrtProof, BaselineUd, BaselineUdProof, EstimJoseph, EstimSelectorSubject, EstimSqrt,
+    EstimUd, MulticalcSubject, Subject,
 };
 use models::Model;
 use sigma::{CkfSubject, GhkfSubject, SrUkfSubject, UkfSubject};
@@ -88,7 +90,7 @@ fn run<T, S: Subject<T, M>, const M: usize>(subject: &mut S, steps: usize, op: O
 
 /// Every implementation the binary runs, by its criterion name (the sigma-point group's
 /// `ekf` is `estim-joseph`).
-const IMPLS: [&str; 17] = [
+const IMPLS: [&str; 19] = [
     "estim-joseph",
     "estim-joseph-selector",
     "estim-ud",
@@ -98,7 +100,9 @@ const IMPLS: [&str; 17] = [
     "baseline-joseph",
     "baseline-joseph-proof",
     "baseline-ud",
+    "baseline-ud-proof",
     "baseline-sqrt",
+    "baseline-sqrt-proof",
     "baseline-rank2m",
     "adskalman",
     "multicalc",
@@ -140,7 +144,9 @@ fn case<T, const N: usize, const M: usize>(
         "baseline-joseph" => run(&mut BaselineJoseph::new(model), steps, op),
         "baseline-joseph-proof" => run(&mut BaselineJosephProof::new(model), steps, op),
         "baseline-ud" => run(&mut BaselineUd::new(model), steps, op),
+        "baseline-ud-proof" => run(&mut BaselineUdProof::new(model), steps, op),
         "baseline-sqrt" => run(&mut BaselineSqrt::new(model), steps, op),
+        "baseline-sqrt-proof" => run(&mut BaselineSqrtProof::new(model), steps, op),
         "baseline-rank2m" => run(&mut BaselineRank2m::new(model), steps, op),
         "adskalman" => run(&mut AdsSubject::new(model), steps, op),
         "multicalc" => run(&mut MulticalcSubject::new(model), steps, op),
@@ -160,12 +166,16 @@ fn case<T, const N: usize, const M: usize>(
 /// denominator: each estim form over its textbook baseline, estim-joseph over adskalman,
 /// and every robust form (the baselines', then estim's) over the weak rank-2m step — what
 /// robustness costs.
-const RATIOS: [(&str, &str); 12] = [
+const RATIOS: [(&str, &str); 16] = [
     ("estim-joseph", "baseline-joseph"),
     ("estim-joseph", "baseline-joseph-proof"),
     ("baseline-joseph-proof", "adskalman"),
     ("estim-ud", "baseline-ud"),
     ("estim-sqrt", "baseline-sqrt"),
+    ("estim-ud", "baseline-ud-proof"),
+    ("estim-sqrt", "baseline-sqrt-proof"),
+    ("baseline-ud-proof", "baseline-ud"),
+    ("baseline-sqrt-proof", "baseline-sqrt"),
     ("estim-joseph", "adskalman"),
     ("baseline-joseph", "baseline-rank2m"),
     ("baseline-ud", "baseline-rank2m"),
@@ -242,7 +252,9 @@ fn ratios<T, const N: usize, const M: usize>(
                 timed(BaselineJoseph::new(model), op),
                 timed(BaselineJosephProof::new(model), op),
                 timed(BaselineUd::new(model), op),
+                timed(BaselineUdProof::new(model), op),
                 timed(BaselineSqrt::new(model), op),
+                timed(BaselineSqrtProof::new(model), op),
                 timed(BaselineRank2m::new(model), op),
                 timed(AdsSubject::new(model), op),
             ],

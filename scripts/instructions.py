@@ -16,8 +16,9 @@ Families (--family chooses the default --impl; a ratio is printed when both its
 implementations are counted):
 
 - kalman (the default): estim-joseph, estim-ud, estim-sqrt, baseline-joseph, baseline-ud,
-  baseline-sqrt, baseline-rank2m, adskalman; RATIOS: each estim form over its textbook
-  baseline, estim-joseph over adskalman, every robust form over the weak rank-2m step.
+  baseline-sqrt, each baseline also with the library's proof (-proof), baseline-rank2m,
+  adskalman; RATIOS: each estim form over its textbook baseline and over the baseline with
+  the same proof, estim-joseph over adskalman, every robust form over the weak rank-2m step.
 - sigma (issue 16): estim-joseph (the EKF, criterion's sigma/.../ekf), ukf, ckf, sr-ukf;
   SIGMA_RATIOS: ukf/ekf, ckf/ekf, sr-ukf/ekf and sr-ukf/ukf.
 - ins3d (issue 17): the 3-D INS/GNSS subjects of benches/estim/ins3d_fixture.rs (INS3D_IMPLS:
@@ -29,7 +30,8 @@ implementations are counted):
   first-order one).
 
 Implementations (the criterion subjects): estim-joseph, estim-ud, estim-sqrt (each also
-with -selector), baseline-joseph, baseline-ud, baseline-sqrt, baseline-rank2m, adskalman,
+with -selector), baseline-joseph, baseline-ud, baseline-sqrt (each also with -proof),
+baseline-rank2m, adskalman,
 multicalc; ukf, ckf, sr-ukf, and ghkf (Gauss-Hermite order 3, n3m1 only: 3^n points).
 """
 
@@ -44,13 +46,13 @@ from pathlib import Path
 
 # The Kalman family (the criterion group kalman/; bench_ratios.py reads its medians by these names).
 IMPLS = ["estim-joseph", "estim-joseph-selector", "estim-ud", "estim-ud-selector", "estim-sqrt",
-         "estim-sqrt-selector", "baseline-joseph", "baseline-joseph-proof", "baseline-ud", "baseline-sqrt", "baseline-rank2m",
-         "adskalman", "multicalc"]
+         "estim-sqrt-selector", "baseline-joseph", "baseline-joseph-proof", "baseline-ud", "baseline-ud-proof", "baseline-sqrt",
+         "baseline-sqrt-proof", "baseline-rank2m", "adskalman", "multicalc"]
 # The sigma-point filters (the criterion group sigma/, where estim-joseph is named ekf).
 SIGMA_IMPLS = ["ukf", "ckf", "sr-ukf", "ghkf"]
 # The default set: the subjects of the interleaved timer.
 DEFAULT_IMPLS = ["estim-joseph", "estim-ud", "estim-sqrt", "baseline-joseph", "baseline-joseph-proof", "baseline-ud",
-                 "baseline-sqrt",
+                 "baseline-ud-proof", "baseline-sqrt", "baseline-sqrt-proof",
                  "baseline-rank2m", "adskalman"]
 SIGMA_DEFAULT_IMPLS = ["estim-joseph", "ukf", "ckf", "sr-ukf"]
 CASES = [f"{t}/{c}" for t in ("f64", "f32") for c in ("n3m1", "n6m3", "n15m6", "n6m2")]
@@ -71,6 +73,8 @@ RATIOS = [
     ("joseph/b-joseph-proof", "estim-joseph", "baseline-joseph-proof"),
     ("ud/b-ud", "estim-ud", "baseline-ud"),
     ("sqrt/b-sqrt", "estim-sqrt", "baseline-sqrt"),
+    ("ud/b-ud-proof", "estim-ud", "baseline-ud-proof"),
+    ("sqrt/b-sqrt-proof", "estim-sqrt", "baseline-sqrt-proof"),
     ("joseph/adskalman", "estim-joseph", "adskalman"),
     ("b-joseph-proof/adskalman", "baseline-joseph-proof", "adskalman"),
     ("b-joseph/rank2m", "baseline-joseph", "baseline-rank2m"),
@@ -109,7 +113,7 @@ INS3D_RATIOS = [
 # family: (the subjects of the interleaved timer and the default --impl, its ratios, the
 # number of ratios in the first of interleaved.py's ratio tables).
 FAMILIES = {
-    "kalman": (DEFAULT_IMPLS, RATIOS, 5),
+    "kalman": (DEFAULT_IMPLS, RATIOS, 8),
     "sigma": (SIGMA_DEFAULT_IMPLS, SIGMA_RATIOS, len(SIGMA_RATIOS)),
     "ins3d": (INS3D_IMPLS, INS3D_RATIOS, 5),
 }

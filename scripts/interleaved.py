@@ -16,9 +16,10 @@ ratios; interleaving cancels the machine's slow drifts. The families (FAMILIES o
 instructions.py):
 
 - kalman (the default): estim-joseph, estim-ud, estim-sqrt, the textbook baselines
-  baseline-joseph, baseline-ud, baseline-sqrt, the weak baseline-rank2m and adskalman;
-  RATIOS: each estim form over its baseline, estim-joseph over adskalman, every robust
-  form over rank-2m.
+  baseline-joseph, baseline-ud, baseline-sqrt, the same three with the library's proof
+  (baseline-joseph-proof, baseline-ud-proof, baseline-sqrt-proof), the weak baseline-rank2m
+  and adskalman; RATIOS: each estim form over its baseline and over its baseline with the
+  proof, estim-joseph over adskalman, every robust form over rank-2m.
 - sigma (issue 16): the EKF (estim-joseph), ukf, ckf and sr-ukf; SIGMA_RATIOS: ukf/ekf,
   ckf/ekf, sr-ukf/ekf, sr-ukf/ukf.
 - ins3d (issue 17): the 3-D INS/GNSS subjects (INS3D_IMPLS: mechanization, discretizations,

@@ -24,7 +24,10 @@ mod hand;
 #[path = "../benches/estim/models.rs"]
 mod models;
 
-use hand::{Baseline, ProvedBaseline, Rank2mBaseline, SqrtBaseline, UdBaseline};
+use hand::{
+    Baseline, ProvedBaseline, ProvedSqrtBaseline, ProvedUdBaseline, Rank2mBaseline, SqrtBaseline,
+    UdBaseline,
+};
 use models::Model;
 use nalgebra::{Matrix1, Matrix2, RealField, SMatrix, SVector, Vector1, Vector2};
 use rand::{RngExt, SeedableRng};
@@ -122,6 +125,38 @@ filter!(ProvedBaseline, "joseph-proof");
 filter!(Rank2mBaseline, "rank-2m");
 filter!(UdBaseline, "ud");
 filter!(SqrtBaseline, "sqrt");
+
+/// The factored baselines with their proof wrap the plain ones.
+macro_rules! proved_filter {
+    ($ty:ident, $name:literal) => {
+        impl<T: Scalar, const N: usize> Filter<T, N> for $ty<T, N> {
+            const NAME: &'static str = $name;
+            fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+                $ty::new(x, p)
+            }
+            fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
+                $ty::predict(self, phi, q);
+            }
+            fn update<const M: usize>(
+                &mut self,
+                h: &SMatrix<T, M, N>,
+                r: &SMatrix<T, M, M>,
+                z: &SVector<T, M>,
+            ) -> Option<T> {
+                $ty::update(self, h, r, z)
+            }
+            fn state(&self) -> SVector<T, N> {
+                self.0.x
+            }
+            fn covariance(&self) -> SMatrix<T, N, N> {
+                $ty::covariance(self)
+            }
+        }
+    };
+}
+
+proved_filter!(ProvedUdBaseline, "ud-proof");
+proved_filter!(ProvedSqrtBaseline, "sqrt-proof");
 
 // --- the literal reference -------------------------------------------------------------
 
@@ -256,6 +291,14 @@ fn agree_all<T: Scalar, const N: usize, const M: usize>(
         ),
         ("ud", agree::<T, UdBaseline<T, N>, N, M>(model, steps)),
         ("sqrt", agree::<T, SqrtBaseline<T, N>, N, M>(model, steps)),
+        (
+            "ud-proof",
+            agree::<T, ProvedUdBaseline<T, N>, N, M>(model, steps),
+        ),
+        (
+            "sqrt-proof",
+            agree::<T, ProvedSqrtBaseline<T, N>, N, M>(model, steps),
+        ),
     ] {
         println!("{name} {filter}: worst scaled difference {worst:.2e}");
         assert!(
@@ -412,6 +455,8 @@ fn all_refuse<const N: usize, const M: usize>(
     refuses::<Rank2mBaseline<f64, N>, N, M>(x, p, &h, &r, &z);
     refuses::<UdBaseline<f64, N>, N, M>(x, p, &h, &r, &z);
     refuses::<SqrtBaseline<f64, N>, N, M>(x, p, &h, &r, &z);
+    refuses::<ProvedUdBaseline<f64, N>, N, M>(x, p, &h, &r, &z);
+    refuses::<ProvedSqrtBaseline<f64, N>, N, M>(x, p, &h, &r, &z);
 }
 
 #[test]
@@ -558,5 +603,98 @@ fn at_a_1e12_variance_ratio_only_the_rank_2m_step_loses_p() {
                 );
             }
         }
+    }
+}
+
+/// `true` when the symmetric `a` has an $LDL^\mathsf{T}$ factorization with every pivot
+/// $d_j > \varepsilon a_{jj}$ and finite (written out here: the test a covariance a filter
+/// reports must pass).
+fn passes_pivot_test<const N: usize>(a: &SMatrix<f64, N, N>) -> bool {
+    // The sums subtract their terms one by one, k ascending, and multiply by the
+    // reciprocal pivot, as the library's positive-definiteness test does: at the
+    // boundary the rounding decides (dividing instead flips one of 2 021 steps here).
+    let mut l = SMatrix::<f64, N, N>::identity();
+    let mut d = SVector::<f64, N>::zeros();
+    for j in 0..N {
+        let mut dj = a[(j, j)];
+        for k in 0..j {
+            dj -= l[(j, k)] * l[(j, k)] * d[k];
+        }
+        if !(dj > f64::EPSILON * a[(j, j)] && dj.is_finite() && (1.0 / dj).is_finite()) {
+            return false;
+        }
+        d[j] = dj;
+        for i in (j + 1)..N {
+            let mut v = a[(i, j)];
+            for k in 0..j {
+                v -= l[(i, k)] * l[(j, k)] * d[k];
+            }
+            l[(i, j)] = v * (1.0 / dj);
+        }
+    }
+    true
+}
+
+/// The defect the factored forms' proof guards, in the hand-written steps: the constant
+/// velocity model (dt = 0.01 s, white acceleration 10⁻⁶ m²/s³) from $P_0 = 10^{12} I$ with a
+/// position fix ($R = 10^{-6}$) every 100 steps. The plain UD and square-root baselines
+/// accept steps whose reconstructed covariance fails the pivot test (their factors stay
+/// valid, their $P$ does not); the baselines with the proof refuse exactly those steps,
+/// leave the filter as it was, and every covariance they report passes.
+#[test]
+fn the_proved_factored_baselines_refuse_what_their_reconstruction_fails() {
+    fn run<F: Filter<f64, 2>>() -> (usize, usize, usize) {
+        let dt: f64 = 0.01;
+        let phi = Matrix2::new(1.0, dt, 0.0, 1.0);
+        let q = Matrix2::new(dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt) * 1e-6;
+        let h = SMatrix::<f64, 1, 2>::new(1.0, 0.0);
+        let r = SMatrix::<f64, 1, 1>::new(1e-6);
+        let mut f = F::start(SVector::zeros(), Matrix2::identity() * 1e12);
+        let (mut accepted, mut failing, mut refused) = (0, 0, 0);
+        for k in 0..=2000usize {
+            if k > 0 {
+                let before = (f.state(), f.covariance());
+                f.predict(&phi, &q);
+                if (f.state(), f.covariance()) == before {
+                    refused += 1;
+                } else {
+                    accepted += 1;
+                    failing += usize::from(!passes_pivot_test(&f.covariance()));
+                }
+            }
+            if k % 100 == 0 {
+                let z = SVector::<f64, 1>::new(0.3 * k as f64 * dt + 2.0);
+                if f.update(&h, &r, &z).is_some() {
+                    accepted += 1;
+                    failing += usize::from(!passes_pivot_test(&f.covariance()));
+                } else {
+                    refused += 1;
+                }
+            }
+        }
+        (accepted, failing, refused)
+    }
+    for (name, plain, proved) in [
+        (
+            "ud",
+            run::<UdBaseline<f64, 2>>(),
+            run::<ProvedUdBaseline<f64, 2>>(),
+        ),
+        (
+            "sqrt",
+            run::<SqrtBaseline<f64, 2>>(),
+            run::<ProvedSqrtBaseline<f64, 2>>(),
+        ),
+    ] {
+        println!("{name}: plain (accepted, failing, refused) {plain:?}, with the proof {proved:?}");
+        assert!(
+            plain.1 > 0,
+            "{name}: the plain baseline reported no failing P (the scenario lost its point)"
+        );
+        assert_eq!(
+            proved.1, 0,
+            "{name}: the proved baseline reported a P that fails the test"
+        );
+        assert!(proved.2 > 0, "{name}: the proved baseline refused nothing");
     }
 }

@@ -30,6 +30,9 @@
 //!   decorrelated component (Bierman 1977, *Factorization Methods for Discrete Sequential
 //!   Estimation*, ch. V) and Thornton's modified weighted Gram–Schmidt time update
 //!   (Thornton & Bierman 1977; Bierman 1977, ch. VI).
+//! - [`ProvedUdBaseline`], [`ProvedSqrtBaseline`]: the two factored filters with the proof
+//!   the library's factored forms make, the reconstructed $P$ passing [`pivots_positive`]
+//!   after every step ("CUP", "CSP").
 //! - [`SqrtBaseline`]: $P = S S^\mathsf{T}$, $S$ lower triangular (Morf & Kailath 1975;
 //!   Carlson 1973; Grewal & Andrews ch. 6). Time update by Householder triangularization of
 //!   $[\Phi S \mid \sqrt Q]$, measurement update per decorrelated component by Givens
@@ -800,5 +803,153 @@ impl<T: RealField + Copy, const N: usize> SqrtBaseline<T, N> {
     /// $P = S S^\mathsf{T}$ (symmetrized).
     pub fn covariance(&self) -> SMatrix<T, N, N> {
         symmetrized(&(self.s * self.s.transpose()))
+    }
+}
+
+// --- 5. the factored forms with their proof -----------------------------------------------
+
+/// The lower triangle of $P = U D U^\mathsf{T}$ ($U$ unit upper triangular):
+/// $P_{ij} = D_i U_{ji} + \sum_{k > i} U_{ik} D_k U_{jk}$ for $i \ge j$, the terms the
+/// triangle leaves.
+fn udu_lower<T: RealField + Copy, const N: usize>(
+    u: &SMatrix<T, N, N>,
+    d: &SVector<T, N>,
+) -> SMatrix<T, N, N> {
+    let mut p = SMatrix::<T, N, N>::zeros();
+    for j in 0..N {
+        for i in j..N {
+            let mut v = d[i] * u[(j, i)];
+            for k in (i + 1)..N {
+                v += u[(i, k)] * d[k] * u[(j, k)];
+            }
+            p[(i, j)] = v;
+        }
+    }
+    p
+}
+
+/// `a` with its lower triangle mirrored over the upper.
+fn mirrored<T: RealField + Copy, const N: usize>(mut a: SMatrix<T, N, N>) -> SMatrix<T, N, N> {
+    for j in 0..N {
+        for i in (j + 1)..N {
+            a[(j, i)] = a[(i, j)];
+        }
+    }
+    a
+}
+
+/// The lower triangle of $P = S S^\mathsf{T}$ ($S$ lower triangular):
+/// $P_{ij} = \sum_{k \le j} S_{ik} S_{jk}$ for $i \ge j$.
+fn sst_lower<T: RealField + Copy, const N: usize>(s: &SMatrix<T, N, N>) -> SMatrix<T, N, N> {
+    let mut p = SMatrix::<T, N, N>::zeros();
+    for j in 0..N {
+        for i in j..N {
+            let mut v = T::zero();
+            for k in 0..=j {
+                v += s[(i, k)] * s[(j, k)];
+            }
+            p[(i, j)] = v;
+        }
+    }
+    p
+}
+
+/// [`UdBaseline`] with the proof the library's factored forms make: after every step the
+/// covariance a user reads ([`covariance`](Self::covariance), $P = UDU^\mathsf{T}$
+/// reconstructed once, lower triangle, mirrored), must pass
+/// [`pivots_positive`], or the step is refused and the filter left as it was ("CUP": the
+/// like-for-like cost reference of the library's UD form, whose `Ok` promises the same).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProvedUdBaseline<T, const N: usize>(pub UdBaseline<T, N>);
+
+impl<T: RealField + Copy, const N: usize> ProvedUdBaseline<T, N> {
+    /// As [`UdBaseline::new`].
+    pub fn new(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+        Self(UdBaseline::new(x, p))
+    }
+
+    /// [`UdBaseline::predict`], kept only when the reconstructed $P^-$ passes the proof.
+    /// Returns whether it did.
+    #[inline]
+    pub fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) -> bool {
+        let mut next = self.0;
+        next.predict(phi, q);
+        if !pivots_positive(&udu_lower(&next.u, &next.d)) {
+            return false;
+        }
+        self.0 = next;
+        true
+    }
+
+    /// [`UdBaseline::update`], kept only when the reconstructed $P^+$ passes the proof.
+    #[inline]
+    pub fn update<const M: usize>(
+        &mut self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        z: &SVector<T, M>,
+    ) -> Option<T> {
+        let mut next = self.0;
+        let nis = next.update(h, r, z)?;
+        if !pivots_positive(&udu_lower(&next.u, &next.d)) {
+            return None;
+        }
+        self.0 = next;
+        Some(nis)
+    }
+
+    /// $P = UDU^\mathsf{T}$, its lower triangle reconstructed as the proof reconstructed it,
+    /// mirrored: the matrix the proof passed.
+    pub fn covariance(&self) -> SMatrix<T, N, N> {
+        mirrored(udu_lower(&self.0.u, &self.0.d))
+    }
+}
+
+/// [`SqrtBaseline`] with the library's proof: the covariance it reports
+/// ([`covariance`](Self::covariance), $P = SS^\mathsf{T}$ reconstructed once, lower
+/// triangle, mirrored) must pass [`pivots_positive`] after every step ("CSP").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProvedSqrtBaseline<T, const N: usize>(pub SqrtBaseline<T, N>);
+
+impl<T: RealField + Copy, const N: usize> ProvedSqrtBaseline<T, N> {
+    /// As [`SqrtBaseline::new`].
+    pub fn new(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+        Self(SqrtBaseline::new(x, p))
+    }
+
+    /// [`SqrtBaseline::predict`], kept only when the reconstructed $P^-$ passes the proof.
+    /// Returns whether it did.
+    #[inline]
+    pub fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) -> bool {
+        let mut next = self.0;
+        next.predict(phi, q);
+        if !pivots_positive(&sst_lower(&next.s)) {
+            return false;
+        }
+        self.0 = next;
+        true
+    }
+
+    /// [`SqrtBaseline::update`], kept only when the reconstructed $P^+$ passes the proof.
+    #[inline]
+    pub fn update<const M: usize>(
+        &mut self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        z: &SVector<T, M>,
+    ) -> Option<T> {
+        let mut next = self.0;
+        let nis = next.update(h, r, z)?;
+        if !pivots_positive(&sst_lower(&next.s)) {
+            return None;
+        }
+        self.0 = next;
+        Some(nis)
+    }
+
+    /// $P = SS^\mathsf{T}$, its lower triangle reconstructed as the proof reconstructed it,
+    /// mirrored: the matrix the proof passed.
+    pub fn covariance(&self) -> SMatrix<T, N, N> {
+        mirrored(sst_lower(&self.0.s))
     }
 }

@@ -30,7 +30,10 @@
 //! `scaling/predict+update/f64/{estim-joseph,baseline-joseph}/{n}`.
 //! `scripts/bench_ratios.py` prints the medians and ratios.
 
-use super::baseline::{Baseline, ProvedBaseline, Rank2mBaseline, SqrtBaseline, UdBaseline};
+use super::baseline::{
+    Baseline, ProvedBaseline, ProvedSqrtBaseline, ProvedUdBaseline, Rank2mBaseline, SqrtBaseline,
+    UdBaseline,
+};
 use super::models::{self, Model, STREAM};
 use adskalman::{CovarianceUpdateMethod, ObservationModel, TransitionModelLinearNoControl};
 use criterion::measurement::WallTime;
@@ -206,27 +209,37 @@ macro_rules! textbook {
     )*};
 }
 
-/// The Joseph baseline with its pivot proof (CJP): a refused step would make the
+/// The baselines with their pivot proof (CJP, CUP, CSP): a refused step would make the
 /// benchmark compare unlike work, so it is a panic.
-impl<T: Real, const N: usize> Textbook<T, N> for ProvedBaseline<T, N> {
-    const NAME: &'static str = "baseline-joseph-proof";
-    #[inline(always)]
-    fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
-        ProvedBaseline::new(x, p)
-    }
-    #[inline(always)]
-    fn step_predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
-        assert!(self.predict(phi, q), "baseline-joseph-proof refused P⁻");
-    }
-    #[inline(always)]
-    fn step_update<const M: usize>(
-        &mut self,
-        h: &SMatrix<T, M, N>,
-        r: &SMatrix<T, M, M>,
-        z: &SVector<T, M>,
-    ) -> Option<T> {
-        self.update(h, r, z)
-    }
+macro_rules! proved {
+    ($($filter:ident => $name:literal),* $(,)?) => {$(
+        impl<T: Real, const N: usize> Textbook<T, N> for $filter<T, N> {
+            const NAME: &'static str = $name;
+            #[inline(always)]
+            fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+                $filter::new(x, p)
+            }
+            #[inline(always)]
+            fn step_predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
+                assert!(self.predict(phi, q), concat!($name, " refused P⁻"));
+            }
+            #[inline(always)]
+            fn step_update<const M: usize>(
+                &mut self,
+                h: &SMatrix<T, M, N>,
+                r: &SMatrix<T, M, M>,
+                z: &SVector<T, M>,
+            ) -> Option<T> {
+                self.update(h, r, z)
+            }
+        }
+    )*};
+}
+
+proved! {
+    ProvedBaseline => "baseline-joseph-proof",
+    ProvedUdBaseline => "baseline-ud-proof",
+    ProvedSqrtBaseline => "baseline-sqrt-proof",
 }
 
 textbook! {
@@ -284,6 +297,10 @@ pub(crate) type BaselineJosephProof<T, const N: usize, const M: usize> =
     BaselineSubject<ProvedBaseline<T, N>, T, N, M>;
 pub(crate) type BaselineUd<T, const N: usize, const M: usize> =
     BaselineSubject<UdBaseline<T, N>, T, N, M>;
+pub(crate) type BaselineUdProof<T, const N: usize, const M: usize> =
+    BaselineSubject<ProvedUdBaseline<T, N>, T, N, M>;
+pub(crate) type BaselineSqrtProof<T, const N: usize, const M: usize> =
+    BaselineSubject<ProvedSqrtBaseline<T, N>, T, N, M>;
 pub(crate) type BaselineSqrt<T, const N: usize, const M: usize> =
     BaselineSubject<SqrtBaseline<T, N>, T, N, M>;
 pub(crate) type BaselineRank2m<T, const N: usize, const M: usize> =
@@ -535,7 +552,9 @@ fn bench_case<T, const N: usize, const M: usize>(
         bench_subject(g, &param, op, BaselineJoseph::new(model));
         bench_subject(g, &param, op, BaselineJosephProof::new(model));
         bench_subject(g, &param, op, BaselineUd::new(model));
+        bench_subject(g, &param, op, BaselineUdProof::new(model));
         bench_subject(g, &param, op, BaselineSqrt::new(model));
+        bench_subject(g, &param, op, BaselineSqrtProof::new(model));
         bench_subject(g, &param, op, BaselineRank2m::new(model));
         bench_subject(g, &param, op, AdsSubject::new(model));
         bench_subject(g, &param, op, MulticalcSubject::new(model));

@@ -285,13 +285,8 @@ fn mwgs<const N: usize>(
         d[j] = dj;
         let inv = 1.0 / dj;
         for i in (j + 1)..N {
-            let mut v = 0.0;
-            for k in 0..N {
-                v += wa[(k, i)] * ca[k];
-            }
-            for k in 0..N {
-                v += wb[(k, i)] * cb[k];
-            }
+            let v = dot::<N>(wa.column(i).as_slice(), ca.as_slice())
+                + dot::<N>(wb.column(i).as_slice(), cb.as_slice());
             let lij = v * inv;
             l[(i, j)] = lij;
             for k in 0..N {
@@ -305,4 +300,27 @@ fn mwgs<const N: usize>(
         }
     }
     Ok((l, d))
+}
+
+/// $\sum_k x_k y_k$ over `N` terms: serially for `N < 8`, from eight on in four interleaved
+/// partial sums ($k \bmod 4$) added pairwise at the end. The same terms, with the error
+/// bound of any summation order ($|\hat s - s| \le \gamma_N \sum_k |x_k y_k|$; Higham,
+/// *Accuracy and Stability of Numerical Algorithms*, 2nd ed., §3.1), in independent chains
+/// the compiler vectorizes (measured 5 % fewer instructions for the UD predict at n = 15,
+/// 9 % more at n = 3).
+#[inline(always)]
+pub(super) fn dot<const N: usize>(x: &[f64], y: &[f64]) -> f64 {
+    let (x, y) = (&x[..N], &y[..N]);
+    if N < 8 {
+        let mut s = 0.0;
+        for k in 0..N {
+            s += x[k] * y[k];
+        }
+        return s;
+    }
+    let mut acc = [0.0; 4];
+    for k in 0..N {
+        acc[k % 4] += x[k] * y[k];
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
