@@ -11,7 +11,7 @@ use crate::expm::{
 };
 use crate::integrate::{Integration, LinearizationPoint, rk4};
 use crate::linalg::{
-    ensure_finite, ensure_finite_result, ensure_noise_covariance, symmetrize_in_place,
+    ensure_finite, ensure_finite_result, ensure_noise_covariance, is_finite, symmetrize_in_place,
 };
 use crate::{
     Continuous, DiscreteStep, Error, Lent, Linearity, NoiseModel, ProcessJacobian, ProcessModel,
@@ -540,6 +540,10 @@ impl<T: Real> Discretizer<T> for FirstOrder {
         transition: &mut SMatrix<T, N, N>,
         noise: &mut SMatrix<T, N, N>,
     ) -> Result<(), Error> {
+        if euler_checked(f, w, dt, transition, noise) {
+            return Ok(());
+        }
+        // Something to refuse or to repair: the checks one by one, in their order.
         checked_matrices(f, w, dt)?;
         euler_into(f, w, dt, transition, noise);
         finish_in_place(transition, noise)
@@ -740,6 +744,57 @@ fn euler_into<T: Real, const N: usize>(
     for i in 0..N {
         phi[(i, i)] += T::one();
     }
+}
+
+/// [`euler_into`] in one pass with the checks of [`checked_matrices`] and
+/// [`finish_in_place`], `true` when every one holds: `dt` finite and $\ge 0$, $W$ exactly
+/// symmetric with a non-negative diagonal, and the guard sums of $\Phi$ and $Q_d$ finite
+/// (so every entry is: NaN and ±∞ propagate through the sums). A finite $\Phi = I + F dt$
+/// has a finite $F$ and a finite $Q_d = W dt$ a finite $W$ ($\pm\infty \cdot dt$ is not
+/// finite for any $dt \ge 0$), and $Q_d$ is then exactly symmetric. `false` leaves the
+/// storage unspecified, for the checks one by one to say what fails (or to accept a $W$
+/// symmetric within the tolerance, or sums that overflowed).
+#[inline]
+fn euler_checked<T: Real, const N: usize>(
+    f: &SMatrix<T, N, N>,
+    w: &SMatrix<T, N, N>,
+    dt: T,
+    phi: &mut SMatrix<T, N, N>,
+    q_d: &mut SMatrix<T, N, N>,
+) -> bool {
+    if !(is_finite(dt) && dt >= T::zero()) {
+        return false;
+    }
+    let mut noise_ok = true;
+    for j in 0..N {
+        noise_ok &= w[(j, j)] >= T::zero();
+        for i in (j + 1)..N {
+            noise_ok &= w[(i, j)] == w[(j, i)];
+        }
+    }
+    // The products of `euler_into`, the same numbers, their guards summed in lanes.
+    const LANES: usize = 4;
+    let mut guard = [-T::zero(); LANES];
+    for ((p, q), (fv, wv)) in phi
+        .as_mut_slice()
+        .chunks_exact_mut(N)
+        .zip(q_d.as_mut_slice().chunks_exact_mut(N))
+        .zip(
+            f.as_slice()
+                .chunks_exact(N)
+                .zip(w.as_slice().chunks_exact(N)),
+        )
+    {
+        for (i, ((p, q), (fv, wv))) in p.iter_mut().zip(q).zip(fv.iter().zip(wv)).enumerate() {
+            *p = *fv * dt;
+            *q = *wv * dt;
+            guard[i % LANES] += *p + *q;
+        }
+    }
+    for i in 0..N {
+        phi[(i, i)] += T::one();
+    }
+    noise_ok && is_finite((guard[0] + guard[1]) + (guard[2] + guard[3]))
 }
 
 /// [`Trapezoid`]'s $\Phi = I + \bar F dt$, $Q_d = \tfrac12(\Phi W_0 \Phi^\mathsf{T} + W_1)\\,dt$.

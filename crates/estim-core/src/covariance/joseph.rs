@@ -5,8 +5,8 @@
 
 use super::{CovarianceFactor, NoiseCheck, sealed};
 use crate::linalg::{
-    Ldlt, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
-    product_columns_checked,
+    Ldlt, Terms, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
+    product_columns_checked, product_terms_checked,
 };
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
@@ -100,7 +100,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for DenseFactor<T, N> {
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
     ) -> Result<(), Error> {
-        let fresh = self.noise.prove(q)?.is_some();
+        let fresh = self.noise.prove_only(q)?;
         // Every entry of A and the lower triangle of P⁻ are written below (and the upper
         // triangle of P⁻ by the mirror), so what they start from does not matter: zeros,
         // or above 2 KiB (n ≥ 17 in f64) copies of P — glibc zeroes that much with
@@ -117,17 +117,32 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for DenseFactor<T, N> {
             }
         };
         let mut next = start();
-        // A = Φ P by the register-blocked kernel (nalgebra's generic product measured 6k
-        // instructions for the 3 375 multiply-adds at n = 15); the same sums in the same
-        // order.
         let mut a = start();
-        product_columns::<T, N, N, N>(phi, |k, j| p[(k, j)], false, |i, j, v| a[(i, j)] = v);
-        let check = product_columns_checked::<T, N, N, N>(
-            &a,
-            |k, j| phi[(j, k)],
-            true,
-            |i, j, v| write_lower(&mut next, q, i, j, v),
-        );
+        // Φ's nonzero terms row by row, where Φ is large and sparse enough for the
+        // products to skip its zeros: at most ¾ of it nonzero.
+        let terms = (N >= SPARSE_FROM && N <= 255)
+            .then(|| Terms::<T, N, N>::of(|k, j| phi[(j, k)]))
+            .filter(|terms| 4 * terms.len() <= 3 * N * N);
+        let check = match &terms {
+            Some(terms) => sparse_products(p, terms, q, state, &mut a, &mut next)?,
+            None => {
+                // A = Φ P by the register-blocked kernel (nalgebra's generic product
+                // measured 6k instructions for the 3 375 multiply-adds at n = 15); the same
+                // sums in the same order.
+                product_columns::<T, N, N, N>(
+                    phi,
+                    |k, j| p[(k, j)],
+                    false,
+                    |i, j, v| a[(i, j)] = v,
+                );
+                product_columns_checked::<T, N, N, N>(
+                    &a,
+                    |k, j| phi[(j, k)],
+                    true,
+                    |i, j, v| write_lower(&mut next, q, i, j, v),
+                )
+            }
+        };
         accept(
             &mut self.p,
             &mut next,
@@ -356,6 +371,49 @@ fn accept<T: Real, const N: usize>(
     mirror_lower(next);
     *p = *next;
     Ok(())
+}
+
+/// From this state dimension on, the predict's products skip the exact zeros of a sparse
+/// $\Phi$ ([`sparse_products`]): below it, the dense kernel's fully unrolled sums cost
+/// less than the lists of terms.
+const SPARSE_FROM: usize = 12;
+
+/// The products of the predict with $\Phi$ given by its nonzero `terms` (row $j$ of
+/// $\Phi$ as column $j$ of `terms`): $A = \Phi P$ into `a`, computed as its transpose
+/// $P \Phi^\mathsf{T}$ — $P$ is exactly symmetric, so $(P\Phi^\mathsf{T})\_{ji} =
+/// \sum_k p_{jk}\phi_{ik}$ is the dense $a_{ij} = \sum_k \phi_{ik} p_{kj}$ term for term
+/// — then the lower triangle of $A \Phi^\mathsf{T} + Q_d$ into `next`, returning its guard
+/// as the dense products do. Every skipped term is a product by an exact zero: with $P$
+/// and $A$ finite the sums are the dense kernel's, to the bit (but for the sign of a zero
+/// sum). An $A$ that is not finite, which the dense $A\Phi^\mathsf{T}$ would carry into
+/// $P^-$ even through a zero of $\Phi$, is refused as the dense predict refuses it.
+#[inline(always)]
+fn sparse_products<T: Real, const N: usize>(
+    p: &SMatrix<T, N, N>,
+    terms: &Terms<T, N, N>,
+    q: &SMatrix<T, N, N>,
+    state: &SVector<T, N>,
+    a: &mut SMatrix<T, N, N>,
+    next: &mut SMatrix<T, N, N>,
+) -> Result<T, Error> {
+    let check_a = product_terms_checked::<T, N, N, N>(p, terms, false, |i, j, v| {
+        a[(j, i)] = v;
+        v
+    });
+    if !is_finite(check_a) && first_non_finite(a).is_some() {
+        let quantity = if first_non_finite(state).is_some() {
+            Quantity::State
+        } else {
+            Quantity::Covariance
+        };
+        return Err(Error::NonFiniteResult { quantity });
+    }
+    Ok(product_terms_checked::<T, N, N, N>(
+        a,
+        terms,
+        true,
+        |i, j, v| write_lower(next, q, i, j, v),
+    ))
 }
 
 /// What is not finite after a step, if anything: the state, the NIS (−0 for a predict), or

@@ -455,6 +455,43 @@ impl<T: Real, const N: usize> NoiseCheck<T, N> {
         psd_factor(q, Quantity::ProcessNoise).map(Some)
     }
 
+    /// [`prove`](Self::prove) without the factor, for a form that needs only the proof:
+    /// `true` when `q` was proved here (to [`remember`](Self::remember) once the step is
+    /// accepted), `false` when it is the last one proved. A diagonal $Q_d$ (every entry off
+    /// the diagonal exactly zero, the diagonal finite and $\ge 0$), as a model whose
+    /// $Q_d = W dt$ changes with the step's length hands, is positive semi-definite as it
+    /// stands: a count of its nonzero entries, no factorization (measured 1 600
+    /// instructions per new $Q_d$ at n = 15 for the checks and the diagonal factor). Otherwise the checks and the
+    /// factorization of [`prove`](Self::prove), with its errors.
+    ///
+    /// # Errors
+    /// As [`prove`](Self::prove).
+    #[inline]
+    pub(crate) fn prove_only(&self, q: &SMatrix<T, N, N>) -> Result<bool, Error> {
+        if self.valid && self.q.as_slice() == q.as_slice() {
+            return Ok(false);
+        }
+        // Diagonal when no more entries are nonzero (NaN included) than diagonal ones: a
+        // count over the storage, which vectorizes, and a pass down the diagonal.
+        let nonzero: usize = q
+            .as_slice()
+            .iter()
+            .map(|&v| usize::from(v != T::zero()))
+            .sum();
+        let mut diagonal_nonzero = 0;
+        let mut diagonal_ok = true;
+        for j in 0..N {
+            let v = q[(j, j)];
+            diagonal_ok &= v >= T::zero() && is_finite(v);
+            diagonal_nonzero += usize::from(v != T::zero());
+        }
+        if !(diagonal_ok && nonzero == diagonal_nonzero) {
+            ensure_noise_covariance(q, Quantity::ProcessNoise)?;
+            psd_factor(q, Quantity::ProcessNoise)?;
+        }
+        Ok(true)
+    }
+
     /// Records `q` as proved (after [`prove`](Self::prove), once the step that used it is
     /// accepted).
     #[inline]

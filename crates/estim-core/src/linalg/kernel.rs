@@ -59,6 +59,94 @@ pub(crate) fn product_columns_checked<T: Real, const R: usize, const K: usize, c
     columns::<T, R, K, C, true>(a, &b, lower, out)
 }
 
+/// The terms of a matrix $B$ (`K` × `C`) that are not exactly zero, column by column: for
+/// column `j`, the rows `k` with $b_{kj} \ne 0$ in increasing order and their values — the
+/// operand of [`product_terms_checked`], which skips the zero terms. Built in one pass
+/// over $B$; `K` ≤ 255 (the rows are kept as bytes).
+#[derive(Clone, Copy)]
+pub(crate) struct Terms<T, const K: usize, const C: usize> {
+    count: [u8; C],
+    index: [[u8; K]; C],
+    value: [[T; K]; C],
+}
+
+impl<T: Real, const K: usize, const C: usize> Terms<T, K, C> {
+    /// The nonzero terms of the matrix whose entry $(k, j)$ is `b(k, j)`.
+    #[inline(always)]
+    pub(crate) fn of(b: impl Fn(usize, usize) -> T) -> Self {
+        const { assert!(K <= 255) };
+        let mut terms = Self {
+            count: [0; C],
+            index: [[0; K]; C],
+            value: [[T::zero(); K]; C],
+        };
+        for j in 0..C {
+            let mut n = 0;
+            for k in 0..K {
+                let v = b(k, j);
+                if v != T::zero() {
+                    terms.index[j][n.min(K - 1)] = k as u8;
+                    terms.value[j][n.min(K - 1)] = v;
+                    n += 1;
+                }
+            }
+            terms.count[j] = n as u8;
+        }
+        terms
+    }
+
+    /// The number of nonzero terms.
+    #[inline(always)]
+    pub(crate) fn len(&self) -> usize {
+        self.count.iter().map(|&n| usize::from(n)).sum()
+    }
+}
+
+/// [`product_columns_checked`] with $b$ given by its nonzero [`Terms`]: for every column
+/// `j`, $s_{ij} = \sum_k a_{ik}\, b_{kj}$ over the terms $b_{kj} \ne 0$ only, in
+/// increasing `k`, for every row `i` (or, with `lower`, handed out for $i \ge j$ only) —
+/// the dense kernel's sums with the products by exact zeros left out, the same numbers
+/// when `a` is finite (a finite $x$ times zero is ±0, which adds nothing but the sign of
+/// a zero sum). The whole column of sums stays in registers while the terms run (a
+/// column of `a` is one array per term), and `out` returns the value it stored for the
+/// guard, as in [`product_columns_checked`].
+#[inline(always)]
+pub(crate) fn product_terms_checked<T: Real, const R: usize, const K: usize, const C: usize>(
+    a: &SMatrix<T, R, K>,
+    terms: &Terms<T, K, C>,
+    lower: bool,
+    mut out: impl FnMut(usize, usize, T) -> T,
+) -> T {
+    let columns = &a.data.0;
+    let mut check = [-T::zero(); 4];
+    for j in 0..C {
+        let n = usize::from(terms.count[j]);
+        let mut pairs = terms.index[j][..n].iter().zip(&terms.value[j][..n]);
+        let mut s = [T::zero(); R];
+        // From the first product, as the dense kernel (an empty column sums to zero).
+        if let Some((&k, &f)) = pairs.next() {
+            let column = &columns[usize::from(k)];
+            for i in 0..R {
+                s[i] = column[i] * f;
+            }
+            for (&k, &f) in pairs {
+                let column = &columns[usize::from(k)];
+                for i in 0..R {
+                    s[i] += column[i] * f;
+                }
+            }
+        }
+        // Every row by a constant index, so that the sums can stay in registers; the
+        // guard in four lanes of neighbouring rows, as the sums are paired in registers.
+        for (i, &v) in s.iter().enumerate() {
+            if !lower || i >= j {
+                check[i % 4] += out(i, j, v);
+            }
+        }
+    }
+    (check[0] + check[1]) + (check[2] + check[3])
+}
+
 /// The kernel behind [`product_columns`] and [`product_columns_checked`] (`CHECK`: sum the
 /// guard).
 #[inline(always)]

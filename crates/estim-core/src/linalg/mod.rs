@@ -15,7 +15,7 @@ mod ldlt;
 mod rank_one;
 
 pub(crate) use factor::{PsdFactor, Udu, ldl, psd_factor, solve_unit_upper, udu};
-pub(crate) use kernel::{product_columns, product_columns_checked};
+pub(crate) use kernel::{Terms, product_columns, product_columns_checked, product_terms_checked};
 pub use ldlt::Ldlt;
 pub use rank_one::{cholesky_downdate, cholesky_update};
 
