@@ -107,8 +107,7 @@ impl<T: Real, const K: usize, const C: usize> Terms<T, K, C> {
 /// increasing `k`, for every row `i` (or, with `lower`, handed out for $i \ge j$ only) —
 /// the dense kernel's sums with the products by exact zeros left out, the same numbers
 /// when `a` is finite (a finite $x$ times zero is ±0, which adds nothing but the sign of
-/// a zero sum). The whole column of sums stays in registers while the terms run (a
-/// column of `a` is one array per term), and `out` returns the value it stored for the
+/// a zero sum). Each column is [`term_column`]; `out` returns the value it stored for the
 /// guard, as in [`product_columns_checked`].
 #[inline(always)]
 pub(crate) fn product_terms_checked<T: Real, const R: usize, const K: usize, const C: usize>(
@@ -117,27 +116,21 @@ pub(crate) fn product_terms_checked<T: Real, const R: usize, const K: usize, con
     lower: bool,
     mut out: impl FnMut(usize, usize, T) -> T,
 ) -> T {
-    let columns = &a.data.0;
     let mut check = [-T::zero(); 4];
     for j in 0..C {
-        let n = usize::from(terms.count[j]);
-        let mut pairs = terms.index[j][..n].iter().zip(&terms.value[j][..n]);
-        let mut s = [T::zero(); R];
-        // From the first product, as the dense kernel (an empty column sums to zero).
-        if let Some((&k, &f)) = pairs.next() {
-            let column = &columns[usize::from(k)];
-            for i in 0..R {
-                s[i] = column[i] * f;
-            }
-            for (&k, &f) in pairs {
-                let column = &columns[usize::from(k)];
-                for i in 0..R {
-                    s[i] += column[i] * f;
-                }
-            }
-        }
-        // Every row by a constant index, so that the sums can stay in registers; the
-        // guard in four lanes of neighbouring rows, as the sums are paired in registers.
+        // With `lower`, from the block of four rows that holds row j (a constant first
+        // row for each block, so that the sums stay in registers).
+        let s = match if lower { j / 4 } else { 0 } {
+            0 => term_column::<T, R, K, C, 0>(a, terms, j),
+            1 => term_column::<T, R, K, C, 4>(a, terms, j),
+            2 => term_column::<T, R, K, C, 8>(a, terms, j),
+            3 => term_column::<T, R, K, C, 12>(a, terms, j),
+            4 => term_column::<T, R, K, C, 16>(a, terms, j),
+            5 => term_column::<T, R, K, C, 20>(a, terms, j),
+            _ => term_column::<T, R, K, C, 24>(a, terms, j),
+        };
+        // Every row by a constant index; the guard in four lanes of neighbouring rows, as
+        // the sums are paired in registers.
         for (i, &v) in s.iter().enumerate() {
             if !lower || i >= j {
                 check[i % 4] += out(i, j, v);
@@ -145,6 +138,35 @@ pub(crate) fn product_terms_checked<T: Real, const R: usize, const K: usize, con
         }
     }
     (check[0] + check[1]) + (check[2] + check[3])
+}
+
+/// The sums of column `j` of a [`product_terms_checked`] for the rows from `FROM` (from
+/// the first product, as the dense kernel; an empty column sums to zero), the rows above
+/// left zero. With `FROM` and `R` constants the whole column of sums stays in registers
+/// while the terms run; a column of `a` is one array per term.
+#[inline(always)]
+fn term_column<T: Real, const R: usize, const K: usize, const C: usize, const FROM: usize>(
+    a: &SMatrix<T, R, K>,
+    terms: &Terms<T, K, C>,
+    j: usize,
+) -> [T; R] {
+    let columns = &a.data.0;
+    let n = usize::from(terms.count[j]);
+    let mut pairs = terms.index[j][..n].iter().zip(&terms.value[j][..n]);
+    let mut s = [T::zero(); R];
+    if let Some((&k, &f)) = pairs.next() {
+        let column = &columns[usize::from(k)];
+        for i in FROM.min(R)..R {
+            s[i] = column[i] * f;
+        }
+        for (&k, &f) in pairs {
+            let column = &columns[usize::from(k)];
+            for i in FROM.min(R)..R {
+                s[i] += column[i] * f;
+            }
+        }
+    }
+    s
 }
 
 /// The kernel behind [`product_columns`] and [`product_columns_checked`] (`CHECK`: sum the

@@ -136,6 +136,9 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
         shift: T,
         quantity: Quantity,
     ) -> Result<(), Error> {
+        if M >= COLUMNS_FROM {
+            return Self::prove_by_columns(a, shift, quantity);
+        }
         let eps = T::default_epsilon();
         let keep = T::one() - shift;
         let mut d = SVector::<T, M>::zeros();
@@ -164,6 +167,65 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
                 a[(j, i)] = v * inv;
             }
         }
+        Ok(())
+    }
+
+    /// [`prove_shifted`] from [`COLUMNS_FROM`] rows on: the same pivots from the same
+    /// operations in the same order (each $\ell_{ik}$ is $v \cdot d_k^{-1}$, each term
+    /// $(\ell_{ik}\ell_{jk})\\,d_k$ subtracted in increasing $k$), another loop order: the
+    /// lower triangle is copied onto the upper one, $L$ is formed in the strict lower
+    /// triangle, a column of it at a time held in registers from the block of four rows
+    /// that holds its first entry (rows $i > j$ run down contiguous columns; the few rows
+    /// above are computed and dropped), and the lower triangle is copied back from the
+    /// upper one, on `Err` too — so `a` is left as [`prove_shifted`] documents it (its
+    /// strict upper triangle holding a copy of the lower one).
+    ///
+    /// [`prove_shifted`]: Self::prove_shifted
+    #[inline(always)]
+    fn prove_by_columns(
+        a: &mut SMatrix<T, M, M>,
+        shift: T,
+        quantity: Quantity,
+    ) -> Result<(), Error> {
+        super::mirror_lower(a);
+        let eps = T::default_epsilon();
+        let keep = T::one() - shift;
+        let mut d = [T::zero(); M];
+        for j in 0..M {
+            let ajj = a[(j, j)];
+            let mut dj = ajj * keep;
+            for (k, dk) in d.iter().enumerate().take(j) {
+                let ljk = a[(j, k)];
+                dj -= ljk * ljk * *dk;
+            }
+            let inv = T::one() / dj;
+            if !(dj > eps * ajj
+                && dj > T::zero()
+                && dj < T::lit(f64::INFINITY)
+                && super::is_finite(inv))
+            {
+                mirror_upper(a);
+                return Err(Self::refusal(quantity, j, dj));
+            }
+            d[j] = dj;
+            let v = match (j + 1) / 4 {
+                0 => lower_column::<T, M, 0>(a, &d, j),
+                1 => lower_column::<T, M, 4>(a, &d, j),
+                2 => lower_column::<T, M, 8>(a, &d, j),
+                3 => lower_column::<T, M, 12>(a, &d, j),
+                4 => lower_column::<T, M, 16>(a, &d, j),
+                5 => lower_column::<T, M, 20>(a, &d, j),
+                _ => lower_column::<T, M, 24>(a, &d, j),
+            };
+            // Every row by a constant index, so that the column stays in registers.
+            let column = &mut a.data.0[j];
+            for (i, (l, v)) in column.iter_mut().zip(v).enumerate() {
+                if i > j {
+                    *l = v * inv;
+                }
+            }
+        }
+        mirror_upper(a);
         Ok(())
     }
 
@@ -294,6 +356,44 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
             s += self.packed[(i, i)].ln();
         }
         s
+    }
+}
+
+/// From this many rows on, [`Ldlt::prove_shifted`] forms $L$ a column at a time in registers
+/// ([`Ldlt::prove_by_columns`]): measured (callgrind) 5 160 → 3 000 instructions for the
+/// proof of the 15-state INS's $P^-$; below, the scalar sums of [`Ldlt::new`] cost less
+/// than the copies of the triangles.
+const COLUMNS_FROM: usize = 12;
+
+/// Column `j` of $L$ before its scaling by $d_j^{-1}$, from row `FROM` ($\le j + 1$) on:
+/// $v_i = a_{ij} - \sum_{k<j} (\ell_{ik}\ell_{jk})\\,d_k$ with $\ell$ in the strict lower
+/// triangle of `a` (the rows $i \le j$ are not entries of $L$: computed, then dropped).
+#[inline(always)]
+fn lower_column<T: Real, const M: usize, const FROM: usize>(
+    a: &SMatrix<T, M, M>,
+    d: &[T; M],
+    j: usize,
+) -> [T; M] {
+    let columns = &a.data.0;
+    let from = FROM.min(M);
+    let mut v = [T::zero(); M];
+    v[from..].copy_from_slice(&columns[j][from..]);
+    for (column, &dk) in columns.iter().zip(d).take(j) {
+        let ljk = column[j];
+        for i in from..M {
+            v[i] -= column[i] * ljk * dk;
+        }
+    }
+    v
+}
+
+/// Copies the strict upper triangle of `a` onto its lower one.
+#[inline(always)]
+fn mirror_upper<T: Real, const M: usize>(a: &mut SMatrix<T, M, M>) {
+    for j in 0..M {
+        for i in (j + 1)..M {
+            a[(i, j)] = a[(j, i)];
+        }
     }
 }
 
