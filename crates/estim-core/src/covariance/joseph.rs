@@ -82,10 +82,12 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for DenseFactor<T, N> {
 
     /// $P^- = \Phi P \Phi^\mathsf{T} + Q_d$: the product $A = \Phi P$ in full, then the
     /// triangle $i \ge j$ of $A \Phi^\mathsf{T} + Q_d$ (the lower triangle of $Q_d$ is read),
-    /// mirrored — exactly symmetric. (Skipping the exact zeros of last rows of $\Phi$ that
-    /// are zero off the diagonal, Gauss–Markov states, was measured: 4 % faster in f64 and
-    /// 2 % slower in f32 at the (15, 6) GNSS/INS model; not worth a second path.) The guard sum of the new
-    /// entries is added up as they are made; then $P^-$ is proved positive definite by the
+    /// mirrored — exactly symmetric. From 12 states on, a $\Phi$ with at most ¾ of its
+    /// entries nonzero (a block-sparse error model's, as the 15-state INS's, a third
+    /// nonzero) has both products skip its exact zeros ([`sparse_products`]): the same
+    /// sums to the bit, measured (callgrind) 20 300 → 15 000 instructions for the INS's
+    /// predict with the faster proof below; a denser or smaller $\Phi$ keeps the dense
+    /// kernel. The guard sum of the new entries is added up as they are made; then $P^-$ is proved positive definite by the
     /// $LDL^\mathsf{T}$ pivots of $P^- - s\\,\mathrm{diag}(P^-)$, $s = (n+1)(n+2)\varepsilon$
     /// (after Rump 2006, *Verification of positive definiteness*, BIT 46), which rounding cannot fool: an overflow or a $P^-$ that is
     /// not positive definite (an indefinite $Q_d$, a $\Phi$ that collapses $P$ with no noise
@@ -120,28 +122,15 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for DenseFactor<T, N> {
         let mut a = start();
         // Φ's nonzero terms row by row, where Φ is large and sparse enough for the
         // products to skip its zeros: at most ¾ of it nonzero.
-        let terms = (N >= SPARSE_FROM && N <= 255)
-            .then(|| Terms::<T, N, N>::of(|k, j| phi[(j, k)]))
-            .filter(|terms| 4 * terms.len() <= 3 * N * N);
-        let check = match &terms {
-            Some(terms) => sparse_products(p, terms, q, state, &mut a, &mut next)?,
-            None => {
-                // A = Φ P by the register-blocked kernel (nalgebra's generic product
-                // measured 6k instructions for the 3 375 multiply-adds at n = 15); the same
-                // sums in the same order.
-                product_columns::<T, N, N, N>(
-                    phi,
-                    |k, j| p[(k, j)],
-                    false,
-                    |i, j, v| a[(i, j)] = v,
-                );
-                product_columns_checked::<T, N, N, N>(
-                    &a,
-                    |k, j| phi[(j, k)],
-                    true,
-                    |i, j, v| write_lower(&mut next, q, i, j, v),
-                )
+        let check = if N >= SPARSE_FROM && N <= 255 {
+            let terms = Terms::<T, N, N>::of(|k, j| phi[(j, k)]);
+            if 4 * terms.len() <= 3 * N * N {
+                sparse_products(p, &terms, q, state, &mut a, &mut next)?
+            } else {
+                dense_products(p, phi, q, &mut a, &mut next)
             }
+        } else {
+            dense_products(p, phi, q, &mut a, &mut next)
         };
         accept(
             &mut self.p,
@@ -345,10 +334,10 @@ fn lower_hu_plus_r<T: Real, const N: usize, const M: usize>(
 /// The one end of every Joseph step: `next` holds the new covariance's lower triangle and
 /// `check` the sum of its entries. The guard (one sum with the new state and the NIS: −0
 /// for a predict, which adds nothing), then the elimination that proves it positive
-/// definite ([`Ldlt::prove_shifted`]: the pivots of [`Ldlt::new`] with `shift` 0, no
+/// definite ([`Ldlt::prove_symmetric`]: the pivots of [`Ldlt::new`] with `shift` 0, no
 /// factor kept; the predict's with [`Ldlt::rigorous_shift`], a proof that rounding cannot
-/// fool) and the mirror; on success `next` becomes `p`, otherwise `p` is untouched and the
-/// error names what failed.
+/// fool), which leaves `next` exactly symmetric; on success `next` becomes `p`, otherwise
+/// `p` is untouched and the error names what failed.
 #[inline(always)]
 fn accept<T: Real, const N: usize>(
     p: &mut SMatrix<T, N, N>,
@@ -367,10 +356,30 @@ fn accept<T: Real, const N: usize>(
     // only, in place: the strict upper triangle is its work space, then the mirror. (A
     // right-looking variant measured 20 % fewer instructions but rounds differently, and
     // would accept matrices at the margin that `Ldlt::new` refuses.)
-    Ldlt::prove_shifted(next, shift, Quantity::Covariance)?;
-    mirror_lower(next);
+    Ldlt::prove_symmetric(next, shift, Quantity::Covariance)?;
     *p = *next;
     Ok(())
+}
+
+/// The products of the predict by the dense kernel: $A = \Phi P$ into `a` (nalgebra's
+/// generic product measured 6k instructions for the 3 375 multiply-adds at n = 15; the
+/// same sums in the same order), then the lower triangle of $A \Phi^\mathsf{T} + Q_d$
+/// into `next`, returning its guard.
+#[inline(always)]
+fn dense_products<T: Real, const N: usize>(
+    p: &SMatrix<T, N, N>,
+    phi: &SMatrix<T, N, N>,
+    q: &SMatrix<T, N, N>,
+    a: &mut SMatrix<T, N, N>,
+    next: &mut SMatrix<T, N, N>,
+) -> T {
+    product_columns::<T, N, N, N>(phi, |k, j| p[(k, j)], false, |i, j, v| a[(i, j)] = v);
+    product_columns_checked::<T, N, N, N>(
+        a,
+        |k, j| phi[(j, k)],
+        true,
+        |i, j, v| write_lower(next, q, i, j, v),
+    )
 }
 
 /// From this state dimension on, the predict's products skip the exact zeros of a sparse
@@ -543,5 +552,95 @@ mod tests {
         case::<f64, 24, 8>([0, 1, 2, 3, 4, 5, 6, 7], 6);
         case::<f64, 6, 2>([2, 2], 7);
         case::<f64, 3, 1>([0], 8);
+    }
+
+    /// A sparse Φ (the INS error model's block pattern: a third nonzero) takes the path that
+    /// skips its zeros; over 100 predicts and dense updates its P equals, to the bit, the
+    /// dense kernel's products of the same P, in f64 and f32, at 15 states, at 27 (past
+    /// the largest row block the lower product dispatches to) and at 12 (the first size
+    /// that takes the path).
+    #[test]
+    fn sparse_transition_equals_the_dense_products() {
+        fn dense_predict<T: Real, const N: usize>(
+            p: &SMatrix<T, N, N>,
+            phi: &SMatrix<T, N, N>,
+            q: &SMatrix<T, N, N>,
+        ) -> SMatrix<T, N, N> {
+            let (mut a, mut next) = (SMatrix::zeros(), SMatrix::zeros());
+            dense_products(p, phi, q, &mut a, &mut next);
+            mirror_lower(&mut next);
+            next
+        }
+        fn case<T: Real, const N: usize>(seed: u64) {
+            let mut rng = seed;
+            // 3 × 3 blocks: the diagonal ones and a few off the diagonal, each entry of a
+            // nonzero block itself nonzero with probability 3/4.
+            let phi = SMatrix::<f64, N, N>::from_fn(|i, k| {
+                let v = lcg(&mut rng);
+                let block = (i / 3 + 2 * (k / 3)) % 5 == 0 || i / 3 == k / 3;
+                if i == k {
+                    1.0 + 0.01 * v
+                } else if block && lcg(&mut rng) > -0.5 {
+                    0.05 * v
+                } else {
+                    0.0
+                }
+            });
+            let b = SMatrix::<f64, N, N>::from_fn(|_, _| lcg(&mut rng));
+            let q =
+                SMatrix::<f64, N, N>::from_diagonal(&b.row(0).transpose().map(|v| 1e-4 + v * v));
+            let h = SMatrix::<f64, 4, N>::from_fn(|_, _| lcg(&mut rng));
+            let r = SMatrix::<f64, 4, 4>::from_fn(|i, j| if i == j { 0.5 + i as f64 } else { 0.1 });
+            let cast = |m: f64| T::lit(m);
+            let (phi, q, h, r) = (phi.map(cast), q.map(cast), h.map(cast), r.map(cast));
+            let terms = Terms::<T, N, N>::of(|k, j| phi[(j, k)]);
+            assert!(4 * terms.len() <= 3 * N * N, "sparse enough for the path");
+            let p0 = b * b.transpose() * 0.1 + SMatrix::identity();
+            let mut sparse = DenseFactor::<T, N>::from_covariance(&p0.map(cast)).unwrap();
+            let mut dense = sparse;
+            let (mut xs, mut xd) = (SVector::<T, N>::zeros(), SVector::<T, N>::zeros());
+            for step in 0..100 {
+                let (ss, sd) = (phi * xs, phi * xd);
+                sparse.predict(&ss, &phi, &q).unwrap();
+                dense.p = dense_predict(&dense.p, &phi, &q);
+                assert_eq!(sparse.p, dense.p, "predict {step}, n = {N}");
+                (xs, xd) = (ss, sd);
+                let nu = SVector::<T, 4>::from_fn(|_, _| cast(lcg(&mut rng)));
+                let a = sparse.update(&mut xs, &nu, &h, None, &r).unwrap();
+                let b = dense.update(&mut xd, &nu, &h, None, &r).unwrap();
+                assert_eq!(sparse.p, dense.p);
+                assert_eq!(a, b);
+            }
+        }
+        case::<f64, 15>(11);
+        case::<f32, 15>(12);
+        case::<f64, 27>(13);
+        case::<f64, 12>(14);
+    }
+
+    /// An overflow of $A = \Phi P$ on the sparse path is refused by its guard on $A$, as
+    /// the dense products refuse it (through $P^-$), and the factor is unchanged. (By
+    /// Cauchy–Schwarz, $a_{ik}^2 \le p^-_{ii}\,p_{kk}$, so an overflow that only products by
+    /// zeros of $\Phi$ would carry into $P^-$ is possible only within rounding of the
+    /// overflow threshold; the guard refuses it all the same.)
+    #[test]
+    fn sparse_transition_refuses_an_overflowing_product() {
+        let mut phi = SMatrix::<f64, 15, 15>::identity();
+        // Column 3 of Φ is zero but for the diagonal: A's column 3 overflows, P⁻'s entries
+        // through Φ's zeros alone would not.
+        phi[(3, 3)] = 1e300;
+        phi[(0, 1)] = 0.5;
+        let mut f =
+            DenseFactor::from_covariance(&(SMatrix::<f64, 15, 15>::identity() * 1e10)).unwrap();
+        let before = f;
+        let q = SMatrix::<f64, 15, 15>::identity();
+        let got = f.predict(&SVector::zeros(), &phi, &q);
+        assert!(matches!(
+            got,
+            Err(Error::NonFiniteResult {
+                quantity: Quantity::Covariance
+            })
+        ));
+        assert_eq!(f.p, before.p);
     }
 }

@@ -456,13 +456,14 @@ impl<T: Real, const N: usize> NoiseCheck<T, N> {
     }
 
     /// [`prove`](Self::prove) without the factor, for a form that needs only the proof:
-    /// `true` when `q` was proved here (to [`remember`](Self::remember) once the step is
-    /// accepted), `false` when it is the last one proved. A diagonal $Q_d$ (every entry off
-    /// the diagonal exactly zero, the diagonal finite and $\ge 0$), as a model whose
-    /// $Q_d = W dt$ changes with the step's length hands, is positive semi-definite as it
-    /// stands: a count of its nonzero entries, no factorization (measured 1 600
-    /// instructions per new $Q_d$ at n = 15 for the checks and the diagonal factor). Otherwise the checks and the
-    /// factorization of [`prove`](Self::prove), with its errors.
+    /// `true` when `q` was proved here by its factorization (to
+    /// [`remember`](Self::remember) once the step is accepted), `false` when it is the last
+    /// one proved or diagonal. A diagonal $Q_d$ (every entry off the diagonal exactly zero,
+    /// the diagonal finite and $\ge 0$), as a model whose $Q_d = W dt$ changes with the
+    /// step's length hands, is positive semi-definite as it stands: a count of its nonzero
+    /// entries proves it, cheaper than the comparison with the last one, so it is not
+    /// remembered (measured 1 600 instructions per new $Q_d$ at n = 15 for the checks and
+    /// the diagonal factor).
     ///
     /// # Errors
     /// As [`prove`](Self::prove).
@@ -485,10 +486,11 @@ impl<T: Real, const N: usize> NoiseCheck<T, N> {
             diagonal_ok &= v >= T::zero() && is_finite(v);
             diagonal_nonzero += usize::from(v != T::zero());
         }
-        if !(diagonal_ok && nonzero == diagonal_nonzero) {
-            ensure_noise_covariance(q, Quantity::ProcessNoise)?;
-            psd_factor(q, Quantity::ProcessNoise)?;
+        if diagonal_ok && nonzero == diagonal_nonzero {
+            return Ok(false);
         }
+        ensure_noise_covariance(q, Quantity::ProcessNoise)?;
+        psd_factor(q, Quantity::ProcessNoise)?;
         Ok(true)
     }
 

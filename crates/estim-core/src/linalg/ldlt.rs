@@ -170,6 +170,25 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
         Ok(())
     }
 
+    /// [`prove_shifted`](Self::prove_shifted), and `a` left exactly symmetric (its lower
+    /// triangle mirrored over the work space; from [`COLUMNS_FROM`] rows on it already is):
+    /// the end of the Joseph form's steps.
+    ///
+    /// # Errors
+    /// As [`prove_shifted`](Self::prove_shifted).
+    #[inline(always)]
+    pub(crate) fn prove_symmetric(
+        a: &mut SMatrix<T, M, M>,
+        shift: T,
+        quantity: Quantity,
+    ) -> Result<(), Error> {
+        Self::prove_shifted(a, shift, quantity)?;
+        if M < COLUMNS_FROM {
+            super::mirror_lower(a);
+        }
+        Ok(())
+    }
+
     /// [`prove_shifted`] from [`COLUMNS_FROM`] rows on: the same pivots from the same
     /// operations in the same order (each $\ell_{ik}$ is $v \cdot d_k^{-1}$, each term
     /// $(\ell_{ik}\ell_{jk})\\,d_k$ subtracted in increasing $k$), another loop order: the
@@ -417,6 +436,58 @@ mod tests {
         assert!((q - b.dot(&x)).abs() < 1e-14);
         let det = a.determinant();
         assert!((f.ln_determinant() - det.ln()).abs() < 1e-13);
+    }
+
+    /// From [`COLUMNS_FROM`] rows on the proof forms $L$ a column at a time: the same
+    /// verdict and the same failing pivot, to the bit, as [`Ldlt::new`]'s scalar sums, for
+    /// positive definite, nearly singular and indefinite matrices at 12, 15 and 30 rows,
+    /// in f64 and f32; the lower triangle and the diagonal are kept.
+    #[test]
+    fn proof_by_columns_equals_the_scalar_factorization() {
+        fn case<T: Real, const M: usize>(seed: u64) {
+            let mut state = seed;
+            let mut uniform = || {
+                state = state
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            };
+            for shape in 0..6 {
+                let b = SMatrix::<f64, M, M>::from_fn(|_, _| uniform());
+                let mut a = b * b.transpose();
+                match shape {
+                    0 => a += SMatrix::identity(),
+                    // Nearly singular: a tiny ridge over a rank-deficient product.
+                    1 => {
+                        let c = SMatrix::<f64, M, 3>::from_fn(|_, _| uniform());
+                        a = c * c.transpose() + SMatrix::identity() * 1e-12;
+                    }
+                    // Indefinite, failing early or late.
+                    2 => a[(1, 1)] = -1.0,
+                    3 => a -= SMatrix::identity() * (a.trace() / M as f64 * 0.5),
+                    4 => a[(M - 1, M - 1)] = 0.0,
+                    _ => a = SMatrix::identity() * 1e20 + b * b.transpose(),
+                }
+                let a = a.map(T::lit);
+                let mut work = a;
+                let proved = Ldlt::prove_in_place(&mut work, Quantity::Covariance);
+                let factored = Ldlt::new(&a, Quantity::Covariance).map(|_| ());
+                assert_eq!(proved, factored, "shape {shape}, n = {M}");
+                for j in 0..M {
+                    for i in j..M {
+                        assert_eq!(
+                            work[(i, j)].to_f64().to_bits(),
+                            a[(i, j)].to_f64().to_bits()
+                        );
+                    }
+                }
+            }
+        }
+        case::<f64, 12>(1);
+        case::<f64, 15>(2);
+        case::<f32, 15>(3);
+        case::<f64, 30>(4);
+        case::<f32, 30>(5);
     }
 
     #[test]

@@ -532,7 +532,14 @@ macro_rules! ins_error_process {
                 noise: &mut SMatrix<$scalar, ERROR_STATES, ERROR_STATES>,
             ) -> Result<SVector<$scalar, ERROR_STATES>, Error> {
                 self.discretize_into(nominal, input, step.dt, transition, noise)?;
-                Ok(*transition * error)
+                // Closed loop, the error mean is zero between aids, and Φ · 0 is zero (a
+                // non-finite Φ is refused by the predict before the mean is used): not
+                // worth its 225 products.
+                Ok(if error.iter().all(|e| *e == 0.0) {
+                    SVector::zeros()
+                } else {
+                    &*transition * error
+                })
             }
         }
     )*};
