@@ -83,10 +83,12 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for DenseFactor<T, N> {
     /// $P^- = \Phi P \Phi^\mathsf{T} + Q_d$: the product $A = \Phi P$ in full, then the
     /// triangle $i \ge j$ of $A \Phi^\mathsf{T} + Q_d$ (the lower triangle of $Q_d$ is read),
     /// mirrored — exactly symmetric. From 12 states on, a $\Phi$ with at most ¾ of its
-    /// entries nonzero (a block-sparse error model's, as the 15-state INS's, a third
-    /// nonzero) has both products skip its exact zeros ([`sparse_products`]): the same
-    /// sums to the bit, measured (callgrind) 20 300 → 15 000 instructions for the INS's
-    /// predict with the faster proof below; a denser or smaller $\Phi$ keeps the dense
+    /// entries nonzero (½ in `f32`, [`sparse_fraction`]; a block-sparse error model's, as
+    /// the 15-state INS's, a third nonzero) has both products skip its exact zeros
+    /// ([`sparse_products`]): the same
+    /// sums to the bit (measured, callgrind, with the proof's column order below: 20 300 →
+    /// 14 300 instructions per predict of the 15-state INS in the `ins_gnss` run, 20 900 →
+    /// 16 200 at the (15, 6) benchmark model); a denser or smaller $\Phi$ keeps the dense
     /// kernel. The guard sum of the new entries is added up as they are made; then $P^-$ is proved positive definite by the
     /// $LDL^\mathsf{T}$ pivots of $P^- - s\\,\mathrm{diag}(P^-)$, $s = (n+1)(n+2)\varepsilon$
     /// (after Rump 2006, *Verification of positive definiteness*, BIT 46), which rounding cannot fool: an overflow or a $P^-$ that is
@@ -121,10 +123,11 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for DenseFactor<T, N> {
         let mut next = start();
         let mut a = start();
         // Φ's nonzero terms row by row, where Φ is large and sparse enough for the
-        // products to skip its zeros: at most ¾ of it nonzero.
-        let check = if N >= SPARSE_FROM && N <= 255 {
-            let terms = Terms::<T, N, N>::of(|k, j| phi[(j, k)]);
-            if 4 * terms.len() <= 3 * N * N {
+        // products to skip its zeros ([`sparse_fraction`]).
+        let check = if N >= SPARSE_FROM {
+            let (num, den) = sparse_fraction::<T>();
+            let mut terms = Terms::<T, N, N>::new();
+            if terms.fill(|k, j| phi[(j, k)], num * N * N / den) {
                 sparse_products(p, &terms, q, state, &mut a, &mut next)?
             } else {
                 dense_products(p, phi, q, &mut a, &mut next)
@@ -387,6 +390,21 @@ fn dense_products<T: Real, const N: usize>(
 /// less than the lists of terms.
 const SPARSE_FROM: usize = 12;
 
+/// The largest fraction of nonzero entries of $\Phi$ for which the predict's products
+/// skip its zeros, (numerator, denominator): ¾ in `f64`; ½ in `f32`, whose dense kernel
+/// sums eight rows per block in four-lane registers (measured, callgrind, at the 15-state
+/// INS: the lists of terms cost more than they save with Van Loan's $\Phi$, about ⅔
+/// nonzero, 30.3k → 35.1k instructions per predict, and save with first-order's, a third
+/// nonzero).
+#[inline(always)]
+fn sparse_fraction<T>() -> (usize, usize) {
+    if core::mem::size_of::<T>() >= 8 {
+        (3, 4)
+    } else {
+        (1, 2)
+    }
+}
+
 /// The products of the predict with $\Phi$ given by its nonzero `terms` (row $j$ of
 /// $\Phi$ as column $j$ of `terms`): $A = \Phi P$ into `a`, computed as its transpose
 /// $P \Phi^\mathsf{T}$ — $P$ is exactly symmetric, so $(P\Phi^\mathsf{T})\_{ji} =
@@ -593,8 +611,12 @@ mod tests {
             let r = SMatrix::<f64, 4, 4>::from_fn(|i, j| if i == j { 0.5 + i as f64 } else { 0.1 });
             let cast = |m: f64| T::lit(m);
             let (phi, q, h, r) = (phi.map(cast), q.map(cast), h.map(cast), r.map(cast));
-            let terms = Terms::<T, N, N>::of(|k, j| phi[(j, k)]);
-            assert!(4 * terms.len() <= 3 * N * N, "sparse enough for the path");
+            let (num, den) = sparse_fraction::<T>();
+            let mut terms = Terms::<T, N, N>::new();
+            assert!(
+                terms.fill(|k, j| phi[(j, k)], num * N * N / den),
+                "sparse enough for the path"
+            );
             let p0 = b * b.transpose() * 0.1 + SMatrix::identity();
             let mut sparse = DenseFactor::<T, N>::from_covariance(&p0.map(cast)).unwrap();
             let mut dense = sparse;

@@ -463,14 +463,21 @@ impl<T: Real, const N: usize> NoiseCheck<T, N> {
     /// step's length hands, is positive semi-definite as it stands: a count of its nonzero
     /// entries proves it, cheaper than the comparison with the last one, so it is not
     /// remembered (measured 1 600 instructions per new $Q_d$ at n = 15 for the checks and
-    /// the diagonal factor).
+    /// the diagonal factor); once a $Q_d$ that is not diagonal has been remembered, the
+    /// model is taken to hand such matrices and the count is not tried.
     ///
     /// # Errors
     /// As [`prove`](Self::prove).
     #[inline]
     pub(crate) fn prove_only(&self, q: &SMatrix<T, N, N>) -> Result<bool, Error> {
-        if self.valid && self.q.as_slice() == q.as_slice() {
-            return Ok(false);
+        if self.valid {
+            // The model has handed a Q_d that is not diagonal: no count.
+            if self.q.as_slice() == q.as_slice() {
+                return Ok(false);
+            }
+            ensure_noise_covariance(q, Quantity::ProcessNoise)?;
+            psd_factor(q, Quantity::ProcessNoise)?;
+            return Ok(true);
         }
         // Diagonal when no more entries are nonzero (NaN included) than diagonal ones: a
         // count over the storage, which vectorizes, and a pass down the diagonal.

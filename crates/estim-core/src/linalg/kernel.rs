@@ -71,34 +71,42 @@ pub(crate) struct Terms<T, const K: usize, const C: usize> {
 }
 
 impl<T: Real, const K: usize, const C: usize> Terms<T, K, C> {
-    /// The nonzero terms of the matrix whose entry $(k, j)$ is `b(k, j)`.
+    /// No terms.
     #[inline(always)]
-    pub(crate) fn of(b: impl Fn(usize, usize) -> T) -> Self {
-        const { assert!(K <= 255) };
-        let mut terms = Self {
+    pub(crate) fn new() -> Self {
+        Self {
             count: [0; C],
             index: [[0; K]; C],
             value: [[T::zero(); K]; C],
-        };
+        }
+    }
+
+    /// Fills in the nonzero terms of the matrix whose entry $(k, j)$ is `b(k, j)`: `false`
+    /// (and the terms unspecified) when there are more than `limit` of them (the building
+    /// stops at the column where the count passes it) or more than 255 rows.
+    #[inline(always)]
+    pub(crate) fn fill(&mut self, b: impl Fn(usize, usize) -> T, limit: usize) -> bool {
+        if K > 255 {
+            return false;
+        }
+        let mut total = 0;
         for j in 0..C {
             let mut n = 0;
             for k in 0..K {
                 let v = b(k, j);
                 if v != T::zero() {
-                    terms.index[j][n.min(K - 1)] = k as u8;
-                    terms.value[j][n.min(K - 1)] = v;
+                    self.index[j][n.min(K - 1)] = k as u8;
+                    self.value[j][n.min(K - 1)] = v;
                     n += 1;
                 }
             }
-            terms.count[j] = n as u8;
+            self.count[j] = n as u8;
+            total += n;
+            if total > limit {
+                return false;
+            }
         }
-        terms
-    }
-
-    /// The number of nonzero terms.
-    #[inline(always)]
-    pub(crate) fn len(&self) -> usize {
-        self.count.iter().map(|&n| usize::from(n)).sum()
+        true
     }
 }
 

@@ -379,9 +379,9 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
 }
 
 /// From this many rows on, [`Ldlt::prove_shifted`] forms $L$ a column at a time in registers
-/// ([`Ldlt::prove_by_columns`]): measured (callgrind) 5 160 → 3 000 instructions for the
-/// proof of the 15-state INS's $P^-$; below, the scalar sums of [`Ldlt::new`] cost less
-/// than the copies of the triangles.
+/// ([`Ldlt::prove_by_columns`]): measured (callgrind) 5 160 → 4 540 instructions for the
+/// proof of the 15-state INS's $P^-$ (the two copies of the triangles included); below,
+/// the scalar sums of [`Ldlt::new`] cost less than those copies.
 const COLUMNS_FROM: usize = 12;
 
 /// Column `j` of $L$ before its scaling by $d_j^{-1}$, from row `FROM` ($\le j + 1$) on:
