@@ -724,7 +724,9 @@ fn euler<T: Real, const N: usize>(
     (phi, q_d)
 }
 
-/// [`euler`] into the caller's storage.
+/// [`euler`] into the caller's storage, returning the guard sum of the entries of $F dt$
+/// and $Q_d$ (finite when every one is; NaN and ±∞ propagate through the sums; unused, it
+/// costs nothing).
 #[inline]
 fn euler_into<T: Real, const N: usize>(
     f: &SMatrix<T, N, N>,
@@ -732,21 +734,34 @@ fn euler_into<T: Real, const N: usize>(
     dt: T,
     phi: &mut SMatrix<T, N, N>,
     q_d: &mut SMatrix<T, N, N>,
-) {
+) -> T {
     // One pass, in place: the same numbers as `I + F dt` (1 + x on the diagonal, 0 + x = x
-    // elsewhere) and `W dt`, without the temporaries.
-    phi.copy_from(f);
-    q_d.copy_from(w);
-    for (p, q) in phi.as_mut_slice().iter_mut().zip(q_d.as_mut_slice()) {
-        *p *= dt;
-        *q *= dt;
+    // elsewhere) and `W dt`, without the temporaries; the guard in lanes.
+    const LANES: usize = 4;
+    let mut guard = [-T::zero(); LANES];
+    for ((p, q), (fv, wv)) in phi
+        .as_mut_slice()
+        .chunks_exact_mut(N)
+        .zip(q_d.as_mut_slice().chunks_exact_mut(N))
+        .zip(
+            f.as_slice()
+                .chunks_exact(N)
+                .zip(w.as_slice().chunks_exact(N)),
+        )
+    {
+        for (i, ((p, q), (fv, wv))) in p.iter_mut().zip(q).zip(fv.iter().zip(wv)).enumerate() {
+            *p = *fv * dt;
+            *q = *wv * dt;
+            guard[i % LANES] += *p + *q;
+        }
     }
     for i in 0..N {
         phi[(i, i)] += T::one();
     }
+    (guard[0] + guard[1]) + (guard[2] + guard[3])
 }
 
-/// [`euler_into`] in one pass with the checks of [`checked_matrices`] and
+/// [`euler_into`] with the checks of [`checked_matrices`] and
 /// [`finish_in_place`], `true` when every one holds: `dt` finite and $\ge 0$, $W$ exactly
 /// symmetric with a non-negative diagonal, and the guard sums of $\Phi$ and $Q_d$ finite
 /// (so every entry is: NaN and ±∞ propagate through the sums). A finite $\Phi = I + F dt$
@@ -772,29 +787,10 @@ fn euler_checked<T: Real, const N: usize>(
             noise_ok &= w[(i, j)] == w[(j, i)];
         }
     }
-    // The products of `euler_into`, the same numbers, their guards summed in lanes.
-    const LANES: usize = 4;
-    let mut guard = [-T::zero(); LANES];
-    for ((p, q), (fv, wv)) in phi
-        .as_mut_slice()
-        .chunks_exact_mut(N)
-        .zip(q_d.as_mut_slice().chunks_exact_mut(N))
-        .zip(
-            f.as_slice()
-                .chunks_exact(N)
-                .zip(w.as_slice().chunks_exact(N)),
-        )
-    {
-        for (i, ((p, q), (fv, wv))) in p.iter_mut().zip(q).zip(fv.iter().zip(wv)).enumerate() {
-            *p = *fv * dt;
-            *q = *wv * dt;
-            guard[i % LANES] += *p + *q;
-        }
-    }
-    for i in 0..N {
-        phi[(i, i)] += T::one();
-    }
-    noise_ok && is_finite((guard[0] + guard[1]) + (guard[2] + guard[3]))
+    // A finite Φ + 1 on the diagonal: x + 1 of a finite x is finite (it rounds to at most
+    // the largest finite number).
+    let guard = euler_into(f, w, dt, phi, q_d);
+    noise_ok && is_finite(guard)
 }
 
 /// [`Trapezoid`]'s $\Phi = I + \bar F dt$, $Q_d = \tfrac12(\Phi W_0 \Phi^\mathsf{T} + W_1)\\,dt$.

@@ -88,7 +88,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for DenseFactor<T, N> {
     /// ([`sparse_products`]): the same
     /// sums to the bit (measured, callgrind, with the proof's column order below: 20 300 →
     /// 14 300 instructions per predict of the 15-state INS in the `ins_gnss` run, 20 900 →
-    /// 16 200 at the (15, 6) benchmark model); a denser or smaller $\Phi$ keeps the dense
+    /// 15 600 at the (15, 6) benchmark model); a denser or smaller $\Phi$ keeps the dense
     /// kernel. The guard sum of the new entries is added up as they are made; then $P^-$ is proved positive definite by the
     /// $LDL^\mathsf{T}$ pivots of $P^- - s\\,\mathrm{diag}(P^-)$, $s = (n+1)(n+2)\varepsilon$
     /// (after Rump 2006, *Verification of positive definiteness*, BIT 46), which rounding cannot fool: an overflow or a $P^-$ that is
@@ -393,7 +393,7 @@ const SPARSE_FROM: usize = 12;
 /// The largest fraction of nonzero entries of $\Phi$ for which the predict's products
 /// skip its zeros, (numerator, denominator): ¾ in `f64`; ½ in `f32`, whose dense kernel
 /// sums eight rows per block in four-lane registers (measured, callgrind, at the 15-state
-/// INS: the lists of terms cost more than they save with Van Loan's $\Phi$, about ⅔
+/// INS: the lists of terms cost more than they save with Van Loan's $\Phi$, between ½ and ¾
 /// nonzero, 30.3k → 35.1k instructions per predict, and save with first-order's, a third
 /// nonzero).
 #[inline(always)]
@@ -642,7 +642,7 @@ mod tests {
 
     /// An overflow of $A = \Phi P$ on the sparse path is refused by its guard on $A$, as
     /// the dense products refuse it (through $P^-$), and the factor is unchanged. (By
-    /// Cauchy–Schwarz, $a_{ik}^2 \le p^-_{ii}\,p_{kk}$, so an overflow that only products by
+    /// Cauchy–Schwarz, $a_{ik}^2 \le p^-\_{ii}\\,p_{kk}$, so an overflow that only products by
     /// zeros of $\Phi$ would carry into $P^-$ is possible only within rounding of the
     /// overflow threshold; the guard refuses it all the same.)
     #[test]

@@ -111,7 +111,7 @@ impl<T: Real, const K: usize, const C: usize> Terms<T, K, C> {
 }
 
 /// [`product_columns_checked`] with $b$ given by its nonzero [`Terms`]: for every column
-/// `j`, $s_{ij} = \sum_k a_{ik}\, b_{kj}$ over the terms $b_{kj} \ne 0$ only, in
+/// `j`, $s_{ij} = \sum_k a_{ik}\\, b_{kj}$ over the terms $b_{kj} \ne 0$ only, in
 /// increasing `k`, for every row `i` (or, with `lower`, handed out for $i \ge j$ only) —
 /// the dense kernel's sums with the products by exact zeros left out, the same numbers
 /// when `a` is finite (a finite $x$ times zero is ±0, which adds nothing but the sign of

@@ -223,7 +223,7 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
                 && dj < T::lit(f64::INFINITY)
                 && super::is_finite(inv))
             {
-                mirror_upper(a);
+                super::mirror_upper(a);
                 return Err(Self::refusal(quantity, j, dj));
             }
             d[j] = dj;
@@ -244,7 +244,7 @@ impl<T: Real, const M: usize> Ldlt<T, M> {
                 }
             }
         }
-        mirror_upper(a);
+        super::mirror_upper(a);
         Ok(())
     }
 
@@ -404,16 +404,6 @@ fn lower_column<T: Real, const M: usize, const FROM: usize>(
         }
     }
     v
-}
-
-/// Copies the strict upper triangle of `a` onto its lower one.
-#[inline(always)]
-fn mirror_upper<T: Real, const M: usize>(a: &mut SMatrix<T, M, M>) {
-    for j in 0..M {
-        for i in (j + 1)..M {
-            a[(i, j)] = a[(j, i)];
-        }
-    }
 }
 
 #[cfg(test)]

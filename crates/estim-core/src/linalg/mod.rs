@@ -164,6 +164,16 @@ pub(crate) fn mirror_lower<T: Real, const N: usize>(a: &mut SMatrix<T, N, N>) {
     }
 }
 
+/// Copies the upper triangle of `a` onto its lower one ([`mirror_lower`] the other way).
+#[inline]
+pub(crate) fn mirror_upper<T: Real, const N: usize>(a: &mut SMatrix<T, N, N>) {
+    for j in 0..N {
+        for i in (j + 1)..N {
+            a[(i, j)] = a[(j, i)];
+        }
+    }
+}
+
 /// Checks symmetry to a relative tolerance:
 /// $|A_{ij} - A_{ji}| \le \mathrm{tol}\\\\,\sqrt{|A_{ii}|\\\\,|A_{jj}|}$ for all $i \ne j$.
 ///
