@@ -59,6 +59,124 @@ pub(crate) fn product_columns_checked<T: Real, const R: usize, const K: usize, c
     columns::<T, R, K, C, true>(a, &b, lower, out)
 }
 
+/// The terms of a matrix $B$ (`K` × `C`) that are not exactly zero, column by column: for
+/// column `j`, the rows `k` with $b_{kj} \ne 0$ in increasing order and their values — the
+/// operand of [`product_terms_checked`], which skips the zero terms. Built in one pass
+/// over $B$; `K` ≤ 255 (the rows are kept as bytes).
+#[derive(Clone, Copy)]
+pub(crate) struct Terms<T, const K: usize, const C: usize> {
+    count: [u8; C],
+    index: [[u8; K]; C],
+    value: [[T; K]; C],
+}
+
+impl<T: Real, const K: usize, const C: usize> Terms<T, K, C> {
+    /// No terms.
+    #[inline(always)]
+    pub(crate) fn new() -> Self {
+        Self {
+            count: [0; C],
+            index: [[0; K]; C],
+            value: [[T::zero(); K]; C],
+        }
+    }
+
+    /// Fills in the nonzero terms of the matrix whose entry $(k, j)$ is `b(k, j)`: `false`
+    /// (and the terms unspecified) when there are more than `limit` of them (the building
+    /// stops at the column where the count passes it) or more than 255 rows.
+    #[inline(always)]
+    pub(crate) fn fill(&mut self, b: impl Fn(usize, usize) -> T, limit: usize) -> bool {
+        if K > 255 {
+            return false;
+        }
+        let mut total = 0;
+        for j in 0..C {
+            let mut n = 0;
+            for k in 0..K {
+                let v = b(k, j);
+                if v != T::zero() {
+                    self.index[j][n.min(K - 1)] = k as u8;
+                    self.value[j][n.min(K - 1)] = v;
+                    n += 1;
+                }
+            }
+            self.count[j] = n as u8;
+            total += n;
+            if total > limit {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// [`product_columns_checked`] with $b$ given by its nonzero [`Terms`]: for every column
+/// `j`, $s_{ij} = \sum_k a_{ik}\\, b_{kj}$ over the terms $b_{kj} \ne 0$ only, in
+/// increasing `k`, for every row `i` (or, with `lower`, handed out for $i \ge j$ only) —
+/// the dense kernel's sums with the products by exact zeros left out, the same numbers
+/// when `a` is finite (a finite $x$ times zero is ±0, which adds nothing but the sign of
+/// a zero sum). Each column is [`term_column`]; `out` returns the value it stored for the
+/// guard, as in [`product_columns_checked`].
+#[inline(always)]
+pub(crate) fn product_terms_checked<T: Real, const R: usize, const K: usize, const C: usize>(
+    a: &SMatrix<T, R, K>,
+    terms: &Terms<T, K, C>,
+    lower: bool,
+    mut out: impl FnMut(usize, usize, T) -> T,
+) -> T {
+    let mut check = [-T::zero(); 4];
+    for j in 0..C {
+        // With `lower`, from the block of four rows that holds row j (a constant first
+        // row for each block, so that the sums stay in registers).
+        let s = match if lower { j / 4 } else { 0 } {
+            0 => term_column::<T, R, K, C, 0>(a, terms, j),
+            1 => term_column::<T, R, K, C, 4>(a, terms, j),
+            2 => term_column::<T, R, K, C, 8>(a, terms, j),
+            3 => term_column::<T, R, K, C, 12>(a, terms, j),
+            4 => term_column::<T, R, K, C, 16>(a, terms, j),
+            5 => term_column::<T, R, K, C, 20>(a, terms, j),
+            _ => term_column::<T, R, K, C, 24>(a, terms, j),
+        };
+        // Every row by a constant index; the guard in four lanes of neighbouring rows, as
+        // the sums are paired in registers.
+        for (i, &v) in s.iter().enumerate() {
+            if !lower || i >= j {
+                check[i % 4] += out(i, j, v);
+            }
+        }
+    }
+    (check[0] + check[1]) + (check[2] + check[3])
+}
+
+/// The sums of column `j` of a [`product_terms_checked`] for the rows from `FROM` (from
+/// the first product, as the dense kernel; an empty column sums to zero), the rows above
+/// left zero. With `FROM` and `R` constants the whole column of sums stays in registers
+/// while the terms run; a column of `a` is one array per term.
+#[inline(always)]
+fn term_column<T: Real, const R: usize, const K: usize, const C: usize, const FROM: usize>(
+    a: &SMatrix<T, R, K>,
+    terms: &Terms<T, K, C>,
+    j: usize,
+) -> [T; R] {
+    let columns = &a.data.0;
+    let n = usize::from(terms.count[j]);
+    let mut pairs = terms.index[j][..n].iter().zip(&terms.value[j][..n]);
+    let mut s = [T::zero(); R];
+    if let Some((&k, &f)) = pairs.next() {
+        let column = &columns[usize::from(k)];
+        for i in FROM.min(R)..R {
+            s[i] = column[i] * f;
+        }
+        for (&k, &f) in pairs {
+            let column = &columns[usize::from(k)];
+            for i in FROM.min(R)..R {
+                s[i] += column[i] * f;
+            }
+        }
+    }
+    s
+}
+
 /// The kernel behind [`product_columns`] and [`product_columns_checked`] (`CHECK`: sum the
 /// guard).
 #[inline(always)]

@@ -15,7 +15,7 @@ mod ldlt;
 mod rank_one;
 
 pub(crate) use factor::{PsdFactor, Udu, ldl, psd_factor, solve_unit_upper, udu};
-pub(crate) use kernel::{product_columns, product_columns_checked};
+pub(crate) use kernel::{Terms, product_columns, product_columns_checked, product_terms_checked};
 pub use ldlt::Ldlt;
 pub use rank_one::{cholesky_downdate, cholesky_update};
 
@@ -159,6 +159,16 @@ pub(crate) fn mirror_lower<T: Real, const N: usize>(a: &mut SMatrix<T, N, N>) {
     // be stored in pairs and a later load of a column finds whole stores to forward from.
     for j in 1..N {
         for i in 0..j {
+            a[(i, j)] = a[(j, i)];
+        }
+    }
+}
+
+/// Copies the upper triangle of `a` onto its lower one ([`mirror_lower`] the other way).
+#[inline]
+pub(crate) fn mirror_upper<T: Real, const N: usize>(a: &mut SMatrix<T, N, N>) {
+    for j in 0..N {
+        for i in (j + 1)..N {
             a[(i, j)] = a[(j, i)];
         }
     }
