@@ -92,7 +92,7 @@ trait Filter<T: Scalar, const N: usize> {
 }
 
 macro_rules! filter {
-    ($ty:ident, $name:literal) => {
+    ($ty:ident, $name:literal $(, $wrapped:tt)?) => {
         impl<T: Scalar, const N: usize> Filter<T, N> for $ty<T, N> {
             const NAME: &'static str = $name;
             fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
@@ -111,7 +111,7 @@ macro_rules! filter {
                 $ty::update(self, h, r, z)
             }
             fn state(&self) -> SVector<T, N> {
-                self.x
+                self$(.$wrapped)?.x
             }
             fn covariance(&self) -> SMatrix<T, N, N> {
                 $ty::covariance(self)
@@ -126,37 +126,9 @@ filter!(Rank2mBaseline, "rank-2m");
 filter!(UdBaseline, "ud");
 filter!(SqrtBaseline, "sqrt");
 
-/// The factored baselines with their proof wrap the plain ones.
-macro_rules! proved_filter {
-    ($ty:ident, $name:literal) => {
-        impl<T: Scalar, const N: usize> Filter<T, N> for $ty<T, N> {
-            const NAME: &'static str = $name;
-            fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
-                $ty::new(x, p)
-            }
-            fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
-                $ty::predict(self, phi, q);
-            }
-            fn update<const M: usize>(
-                &mut self,
-                h: &SMatrix<T, M, N>,
-                r: &SMatrix<T, M, M>,
-                z: &SVector<T, M>,
-            ) -> Option<T> {
-                $ty::update(self, h, r, z)
-            }
-            fn state(&self) -> SVector<T, N> {
-                self.0.x
-            }
-            fn covariance(&self) -> SMatrix<T, N, N> {
-                $ty::covariance(self)
-            }
-        }
-    };
-}
-
-proved_filter!(ProvedUdBaseline, "ud-proof");
-proved_filter!(ProvedSqrtBaseline, "sqrt-proof");
+// The factored baselines with their proof wrap the plain ones: the state is `.0.x`.
+filter!(ProvedUdBaseline, "ud-proof", 0);
+filter!(ProvedSqrtBaseline, "sqrt-proof", 0);
 
 // --- the literal reference -------------------------------------------------------------
 
@@ -606,41 +578,13 @@ fn at_a_1e12_variance_ratio_only_the_rank_2m_step_loses_p() {
     }
 }
 
-/// `true` when the symmetric `a` has an $LDL^\mathsf{T}$ factorization with every pivot
-/// $d_j > \varepsilon a_{jj}$ and finite (written out here: the test a covariance a filter
-/// reports must pass).
-fn passes_pivot_test<const N: usize>(a: &SMatrix<f64, N, N>) -> bool {
-    // The sums subtract their terms one by one, k ascending, and multiply by the
-    // reciprocal pivot, as the library's positive-definiteness test does: at the
-    // boundary the rounding decides (dividing instead flips one of 2 021 steps here).
-    let mut l = SMatrix::<f64, N, N>::identity();
-    let mut d = SVector::<f64, N>::zeros();
-    for j in 0..N {
-        let mut dj = a[(j, j)];
-        for k in 0..j {
-            dj -= l[(j, k)] * l[(j, k)] * d[k];
-        }
-        if !(dj > f64::EPSILON * a[(j, j)] && dj.is_finite() && (1.0 / dj).is_finite()) {
-            return false;
-        }
-        d[j] = dj;
-        for i in (j + 1)..N {
-            let mut v = a[(i, j)];
-            for k in 0..j {
-                v -= l[(i, k)] * l[(j, k)] * d[k];
-            }
-            l[(i, j)] = v * (1.0 / dj);
-        }
-    }
-    true
-}
-
 /// The defect the factored forms' proof guards, in the hand-written steps: the constant
 /// velocity model (dt = 0.01 s, white acceleration 10⁻⁶ m²/s³) from $P_0 = 10^{12} I$ with a
 /// position fix ($R = 10^{-6}$) every 100 steps. The plain UD and square-root baselines
-/// accept steps whose reconstructed covariance fails the pivot test (their factors stay
-/// valid, their $P$ does not); the baselines with the proof refuse exactly those steps,
-/// leave the filter as it was, and every covariance they report passes.
+/// accept steps whose reconstructed covariance fails the pivot test ([`hand::pivots_positive`],
+/// whose operations are in the order of the library's test: at this boundary the rounding
+/// decides; their factors stay valid, their $P$ does not); the baselines with the proof
+/// refuse steps instead, and every covariance they report passes.
 #[test]
 fn the_proved_factored_baselines_refuse_what_their_reconstruction_fails() {
     fn run<F: Filter<f64, 2>>() -> (usize, usize, usize) {
@@ -659,14 +603,14 @@ fn the_proved_factored_baselines_refuse_what_their_reconstruction_fails() {
                     refused += 1;
                 } else {
                     accepted += 1;
-                    failing += usize::from(!passes_pivot_test(&f.covariance()));
+                    failing += usize::from(!hand::pivots_positive(&f.covariance()));
                 }
             }
             if k % 100 == 0 {
                 let z = SVector::<f64, 1>::new(0.3 * k as f64 * dt + 2.0);
                 if f.update(&h, &r, &z).is_some() {
                     accepted += 1;
-                    failing += usize::from(!passes_pivot_test(&f.covariance()));
+                    failing += usize::from(!hand::pivots_positive(&f.covariance()));
                 } else {
                     refused += 1;
                 }

@@ -30,7 +30,7 @@
 //!   decorrelated component (Bierman 1977, *Factorization Methods for Discrete Sequential
 //!   Estimation*, ch. V) and Thornton's modified weighted Gram–Schmidt time update
 //!   (Thornton & Bierman 1977; Bierman 1977, ch. VI).
-//! - [`ProvedUdBaseline`], [`ProvedSqrtBaseline`]: the two factored filters with the proof
+//! - [`ProvedUdBaseline`], [`ProvedSqrtBaseline`] ([`Proved`]): the two factored filters with the proof
 //!   the library's factored forms make, the reconstructed $P$ passing [`pivots_positive`]
 //!   after every step ("CUP", "CSP").
 //! - [`SqrtBaseline`]: $P = S S^\mathsf{T}$, $S$ lower triangular (Morf & Kailath 1975;
@@ -343,7 +343,7 @@ impl<T: RealField + Copy, const N: usize> Baseline<T, N> {
 /// computed covariance is positive definite to working precision, pivots only (Golub & Van
 /// Loan, *Matrix Computations*, alg. 4.1.2), with $L$ kept in a local work array.
 #[inline]
-fn pivots_positive<T: RealField + Copy, const N: usize>(a: &SMatrix<T, N, N>) -> bool {
+pub fn pivots_positive<T: RealField + Copy, const N: usize>(a: &SMatrix<T, N, N>) -> bool {
     let eps = T::default_epsilon();
     let mut l = SMatrix::<T, N, N>::zeros();
     let mut d = SVector::<T, N>::zeros();
@@ -854,102 +854,155 @@ fn sst_lower<T: RealField + Copy, const N: usize>(s: &SMatrix<T, N, N>) -> SMatr
     p
 }
 
-/// [`UdBaseline`] with the proof the library's factored forms make: after every step the
-/// covariance a user reads ([`covariance`](Self::covariance), $P = UDU^\mathsf{T}$
-/// reconstructed once, lower triangle, mirrored), must pass
-/// [`pivots_positive`], or the step is refused and the filter left as it was ("CUP": the
-/// like-for-like cost reference of the library's UD form, whose `Ok` promises the same).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ProvedUdBaseline<T, const N: usize>(pub UdBaseline<T, N>);
+/// A factored baseline as [`Proved`] wraps it: its step, and the lower triangle of the
+/// covariance it represents, reconstructed from the factor.
+pub trait Factored<T, const N: usize>: Copy {
+    /// The filter at $(\hat x_0, P_0)$.
+    fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self;
+    /// The time update.
+    fn time_update(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>);
+    /// The measurement update: the NIS, or `None` (the filter unchanged).
+    fn measurement_update<const M: usize>(
+        &mut self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        z: &SVector<T, M>,
+    ) -> Option<T>;
+    /// The lower triangle of $P$ (the strict upper triangle zero).
+    fn lower_covariance(&self) -> SMatrix<T, N, N>;
+    /// $\hat x$.
+    fn state(&self) -> SVector<T, N>;
+}
 
-impl<T: RealField + Copy, const N: usize> ProvedUdBaseline<T, N> {
-    /// As [`UdBaseline::new`].
-    pub fn new(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
-        Self(UdBaseline::new(x, p))
+impl<T: RealField + Copy, const N: usize> Factored<T, N> for UdBaseline<T, N> {
+    fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+        Self::new(x, p)
     }
-
-    /// [`UdBaseline::predict`], kept only when the reconstructed $P^-$ passes the proof.
-    /// Returns whether it did.
     #[inline]
-    pub fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) -> bool {
-        let mut next = self.0;
-        next.predict(phi, q);
-        if !pivots_positive(&udu_lower(&next.u, &next.d)) {
-            return false;
-        }
-        self.0 = next;
-        true
+    fn time_update(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
+        self.predict(phi, q);
     }
-
-    /// [`UdBaseline::update`], kept only when the reconstructed $P^+$ passes the proof.
     #[inline]
-    pub fn update<const M: usize>(
+    fn measurement_update<const M: usize>(
         &mut self,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
         z: &SVector<T, M>,
     ) -> Option<T> {
-        let mut next = self.0;
-        let nis = next.update(h, r, z)?;
-        if !pivots_positive(&udu_lower(&next.u, &next.d)) {
-            return None;
-        }
-        self.0 = next;
-        Some(nis)
+        self.update(h, r, z)
     }
-
-    /// $P = UDU^\mathsf{T}$, its lower triangle reconstructed as the proof reconstructed it,
-    /// mirrored: the matrix the proof passed.
-    pub fn covariance(&self) -> SMatrix<T, N, N> {
-        mirrored(udu_lower(&self.0.u, &self.0.d))
+    #[inline]
+    fn lower_covariance(&self) -> SMatrix<T, N, N> {
+        udu_lower(&self.u, &self.d)
+    }
+    fn state(&self) -> SVector<T, N> {
+        self.x
     }
 }
 
-/// [`SqrtBaseline`] with the library's proof: the covariance it reports
-/// ([`covariance`](Self::covariance), $P = SS^\mathsf{T}$ reconstructed once, lower
-/// triangle, mirrored) must pass [`pivots_positive`] after every step ("CSP").
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ProvedSqrtBaseline<T, const N: usize>(pub SqrtBaseline<T, N>);
+impl<T: RealField + Copy, const N: usize> Factored<T, N> for SqrtBaseline<T, N> {
+    fn start(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
+        Self::new(x, p)
+    }
+    #[inline]
+    fn time_update(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) {
+        self.predict(phi, q);
+    }
+    #[inline]
+    fn measurement_update<const M: usize>(
+        &mut self,
+        h: &SMatrix<T, M, N>,
+        r: &SMatrix<T, M, M>,
+        z: &SVector<T, M>,
+    ) -> Option<T> {
+        self.update(h, r, z)
+    }
+    #[inline]
+    fn lower_covariance(&self) -> SMatrix<T, N, N> {
+        sst_lower(&self.s)
+    }
+    fn state(&self) -> SVector<T, N> {
+        self.x
+    }
+}
 
-impl<T: RealField + Copy, const N: usize> ProvedSqrtBaseline<T, N> {
-    /// As [`SqrtBaseline::new`].
-    pub fn new(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self {
-        Self(SqrtBaseline::new(x, p))
+/// A factored baseline with the proof the library's factored forms make: after every step
+/// the covariance a user reads ([`covariance`](Self::covariance): $P$ reconstructed once
+/// from the factor, lower triangle, mirrored) must pass [`pivots_positive`], or the step is
+/// refused and the filter left as it was — the like-for-like cost reference of the
+/// library's UD and square-root forms, whose `Ok` promises the same.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proved<F>(pub F);
+
+/// [`UdBaseline`] with its proof ("CUP").
+pub type ProvedUdBaseline<T, const N: usize> = Proved<UdBaseline<T, N>>;
+/// [`SqrtBaseline`] with its proof ("CSP").
+pub type ProvedSqrtBaseline<T, const N: usize> = Proved<SqrtBaseline<T, N>>;
+
+impl<F> Proved<F> {
+    /// As the wrapped filter's `new`.
+    pub fn new<T, const N: usize>(x: SVector<T, N>, p: SMatrix<T, N, N>) -> Self
+    where
+        F: Factored<T, N>,
+    {
+        Self(F::start(x, p))
     }
 
-    /// [`SqrtBaseline::predict`], kept only when the reconstructed $P^-$ passes the proof.
+    /// The wrapped time update, kept only when the reconstructed $P^-$ passes the proof.
     /// Returns whether it did.
     #[inline]
-    pub fn predict(&mut self, phi: &SMatrix<T, N, N>, q: &SMatrix<T, N, N>) -> bool {
+    pub fn predict<T: RealField + Copy, const N: usize>(
+        &mut self,
+        phi: &SMatrix<T, N, N>,
+        q: &SMatrix<T, N, N>,
+    ) -> bool
+    where
+        F: Factored<T, N>,
+    {
         let mut next = self.0;
-        next.predict(phi, q);
-        if !pivots_positive(&sst_lower(&next.s)) {
+        next.time_update(phi, q);
+        if !pivots_positive(&next.lower_covariance()) {
             return false;
         }
         self.0 = next;
         true
     }
 
-    /// [`SqrtBaseline::update`], kept only when the reconstructed $P^+$ passes the proof.
+    /// The wrapped measurement update, kept only when the reconstructed $P^+$ passes the
+    /// proof.
     #[inline]
-    pub fn update<const M: usize>(
+    pub fn update<T: RealField + Copy, const N: usize, const M: usize>(
         &mut self,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
         z: &SVector<T, M>,
-    ) -> Option<T> {
+    ) -> Option<T>
+    where
+        F: Factored<T, N>,
+    {
         let mut next = self.0;
-        let nis = next.update(h, r, z)?;
-        if !pivots_positive(&sst_lower(&next.s)) {
+        let nis = next.measurement_update(h, r, z)?;
+        if !pivots_positive(&next.lower_covariance()) {
             return None;
         }
         self.0 = next;
         Some(nis)
     }
 
-    /// $P = SS^\mathsf{T}$, its lower triangle reconstructed as the proof reconstructed it,
-    /// mirrored: the matrix the proof passed.
-    pub fn covariance(&self) -> SMatrix<T, N, N> {
-        mirrored(sst_lower(&self.0.s))
+    /// $\hat x$.
+    pub fn state<T, const N: usize>(&self) -> SVector<T, N>
+    where
+        F: Factored<T, N>,
+    {
+        self.0.state()
+    }
+
+    /// $P$, its lower triangle reconstructed as the proof reconstructed it, mirrored: the
+    /// matrix the proof passed.
+    pub fn covariance<T: RealField + Copy, const N: usize>(&self) -> SMatrix<T, N, N>
+    where
+        F: Factored<T, N>,
+    {
+        mirrored(self.0.lower_covariance())
     }
 }

@@ -309,7 +309,7 @@ fn mwgs<const N: usize>(
 /// the compiler vectorizes (measured 5 % fewer instructions for the UD predict at n = 15,
 /// 9 % more at n = 3).
 #[inline(always)]
-pub(super) fn dot<const N: usize>(x: &[f64], y: &[f64]) -> f64 {
+fn dot<const N: usize>(x: &[f64], y: &[f64]) -> f64 {
     let (x, y) = (&x[..N], &y[..N]);
     if N < 8 {
         let mut s = 0.0;
