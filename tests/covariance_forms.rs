@@ -218,10 +218,97 @@ fn every_form_matches_the_50_digit_reference() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// The innovation each form reports with its update, on every case of the 50-digit
+/// reference: $S$ against $H P^- H^\mathsf{T} + R$ evaluated here in plain f64 (nalgebra's
+/// dynamic product; the inputs are exact doubles, so its error is a few ε of
+/// $|H||P^-||H|^\mathsf{T} + |R|$), and the NIS against the 50-digit one. The factored forms
+/// form $S = W D W^\mathsf{T} + R$ from the prior factor, $W = H L$ (rows of $L$ for a
+/// selector), the Joseph form $H P^- H^\mathsf{T} + R$; the measure is the correlation-scaled
+/// entrywise error of the module docs, bar 1e-12 (the largest seen is printed: 4.5e-14, the
+/// f64 evaluation's own rounding on the dense 15-state case), and the NIS within
+/// $10^{-12} + 16\\,(\mathrm{cond}(S) + \kappa_\nu)\\,\varepsilon$ relative, $\kappa_\nu =
+/// \max(|z| + |H||x|)/\lVert\nu\rVert$ the cancellation in the residual (a quadratic form
+/// in $S^{-1}$ of $\nu$ is known to that at best: 2.5e-8 at `ins3/dense/1e16`, in every
+/// form).
+#[test]
+fn every_form_reports_the_innovation_covariance_of_its_prior() {
+    fn run<F: CovarianceForm, const N: usize, const M: usize>(
+        form: F,
+        case: &Case,
+    ) -> Option<(DMatrix<f64>, f64)> {
+        let x = SVector::<f64, N>::from_fn(|i, _| case.x[i]);
+        let p = to_static::<N, N>(&case.p);
+        let z = SVector::<f64, M>::from_fn(|i, _| case.z[i]);
+        let r = to_static::<M, M>(&case.r);
+        let sensor = match &case.selector {
+            Some(states) => {
+                LinearMeasurement::selecting(core::array::from_fn(|j| states[j]), r).unwrap()
+            }
+            None => LinearMeasurement::new(to_static::<M, N>(&case.h), r).unwrap(),
+        };
+        let mut kf = KalmanFilter::with_form(form, Estimate::new(x, p).unwrap()).unwrap();
+        let innovation = kf.update(&sensor, &z).ok()?;
+        assert!(
+            exactly_symmetric(&innovation.covariance),
+            "{} {}: S not exactly symmetric",
+            case.name,
+            F::KIND
+        );
+        Some((to_dynamic(&innovation.covariance), innovation.nis))
+    }
+    fn forms<const N: usize, const M: usize>(case: &Case) -> [Option<(DMatrix<f64>, f64)>; 3] {
+        [
+            run::<_, N, M>(Joseph, case),
+            run::<_, N, M>(Ud, case),
+            run::<_, N, M>(SquareRoot, case),
+        ]
+    }
+    let mut worst = [0.0_f64; 3];
+    let mut compared = 0;
+    for case in &cases() {
+        let outcomes = match (case.n, case.m) {
+            (2, 1) => forms::<2, 1>(case),
+            (3, 1) => forms::<3, 1>(case),
+            (3, 2) => forms::<3, 2>(case),
+            (15, 6) => forms::<15, 6>(case),
+            other => panic!("no dimension dispatch for {other:?}"),
+        };
+        let s = &case.h * &case.p * case.h.transpose() + &case.r;
+        for (k, outcome) in outcomes.iter().enumerate() {
+            // A refusal is the business of every_form_matches_the_50_digit_reference.
+            let Some((got, nis)) = outcome else { continue };
+            let e = entrywise_error(got, &s);
+            assert!(e <= 1e-12, "{} form {k}: S off by {e:e}", case.name);
+            let nis_error = (nis - case.nis).abs() / case.nis.abs().max(f64::MIN_POSITIVE);
+            // A quadratic form in S⁻¹ of the residual ν = z − Hx: its relative error is
+            // bounded by ε times cond(S) and the cancellation in ν, (|z| + |H||x|)/‖ν‖ (times
+            // a small constant), whichever way S⁻¹ν is formed.
+            let eigen = s.clone().symmetric_eigen().eigenvalues;
+            let cond = eigen.max() / eigen.min();
+            let nu = &case.z - &case.h * &case.x;
+            let size = case.z.abs() + case.h.abs() * case.x.abs();
+            let cancellation = size.max() / nu.norm();
+            let bar = 1e-12 + 16.0 * (cond + cancellation) * f64::EPSILON;
+            assert!(
+                nis_error <= bar,
+                "{} form {k}: NIS off by {nis_error:e} > {bar:e}",
+                case.name
+            );
+            worst[k] = worst[k].max(e);
+            compared += 1;
+        }
+    }
+    println!(
+        "largest S error: Joseph {:.1e}, UD {:.1e}, sqrt {:.1e}",
+        worst[0], worst[1], worst[2]
+    );
+    assert!(compared >= 85, "only {compared} of 90 outcomes compared");
+}
+
 /// `P⁻/R = 1e12` and `1e16`, the 2-state position/velocity prior of the report that opened
 /// guide/kalman_filter.md#three-covariance-forms: every form's $P^+$ is within 1e-9 of the closed
-/// form $P^+_{00} = P_{00} r/(P_{00} + r)$, $P^+_{01} = P_{01} r / (P_{00} + r)$,
-/// $P^+_{11} = P_{11} - P_{01}^2/(P_{00} + r)$ (no cancellation in any of the three). The
+/// form $P^+\_{00} = P_{00} r/(P_{00} + r)$, $P^+\_{01} = P_{01} r / (P_{00} + r)$,
+/// $P^+\_{11} = P_{11} - P_{01}^2/(P_{00} + r)$ (no cancellation in any of the three). The
 /// fast rank-2m update that the library used before returned `P⁺ = [[0, 0], [0, 1.9e15]]` at
 /// 1e16.
 #[test]

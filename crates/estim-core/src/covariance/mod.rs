@@ -237,6 +237,28 @@ pub trait CovarianceFactor<T: Real, const N: usize>:
     ) -> Result<Innovation<T, M>, Error>;
 }
 
+/// $W = H L$ for a lower-triangular $L$ (either factored form's): $W_{ck} = \sum_{i \ge k}
+/// H_{ci} L_{ik}$, the products with the zeros above $L$'s diagonal left out, and for a
+/// selector $H$ (`selected`) row $c$ of $W$ row $s_c$ of $L$, without a product. The same
+/// terms in the same order as the dense product, so the same sums.
+#[inline(always)]
+pub(crate) fn times_lower<T: Real, const N: usize, const M: usize>(
+    h: &SMatrix<T, M, N>,
+    lower: &SMatrix<T, N, N>,
+    selected: Option<&[usize; M]>,
+) -> SMatrix<T, M, N> {
+    match selected {
+        Some(states) => SMatrix::from_fn(|c, k| lower[(states[c].min(N - 1), k)]),
+        None => SMatrix::from_fn(|c, k| {
+            let mut v = T::zero();
+            for i in k..N {
+                v += h[(c, i)] * lower[(i, k)];
+            }
+            v
+        }),
+    }
+}
+
 /// A vector measurement as independent scalar ones (the guide's [covariance forms][]):
 /// $H^{\prime} = U_R^{-1} H$, $\nu^{\prime} = U_R^{-1}\nu$, variances $D_R$ with
 /// $R = U_R D_R U_R^\mathsf{T}$; a diagonal $R$ is taken as it is (and a selector $H$ stays

@@ -5,9 +5,9 @@
 
 use super::{
     CovarianceFactor, NoiseFactor, check_factored, decorrelate, ensure_reported, narrow, sealed,
-    time_update_refusal, usable_pivot, widen,
+    time_update_refusal, times_lower, usable_pivot, widen,
 };
-use crate::linalg::{Udu, ldl, mirror_lower};
+use crate::linalg::{Udu, ldl, mirror_lower, selected_states};
 use crate::{Error, Innovation, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
 
@@ -42,6 +42,32 @@ impl<T: Real, const N: usize> UdFactor<T, N> {
     #[inline]
     pub fn d(&self) -> &SVector<T, N> {
         &self.d
+    }
+
+    /// [`innovation_covariance`](CovarianceFactor::innovation_covariance) with the selected
+    /// states of $H$ known.
+    #[inline(always)]
+    fn innovation_with<const M: usize>(
+        &self,
+        h: &SMatrix<T, M, N>,
+        selected: Option<&[usize; M]>,
+        r: &SMatrix<T, M, M>,
+    ) -> SMatrix<T, M, M> {
+        let w = times_lower(h, &self.l, selected);
+        let mut s = SMatrix::<T, M, M>::zeros();
+        for j in 0..M {
+            for i in j..M {
+                let mut v = r[(i, j)];
+                // A selector's rows of the factor end at the measured state.
+                let extent = selected.map_or(N, |st| st[i].min(st[j]).min(N - 1) + 1);
+                for k in 0..extent {
+                    v += w[(i, k)] * self.d[k] * w[(j, k)];
+                }
+                s[(i, j)] = v;
+            }
+        }
+        mirror_lower(&mut s);
+        s
     }
 }
 
@@ -83,25 +109,13 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         })
     }
 
-    /// $S = W D W^\mathsf{T} + R$ with $W = H L$.
+    /// $S = W D W^\mathsf{T} + R$ with $W = H L$ ([`times_lower`]: rows of $L$ for a selector).
     fn innovation_covariance<const M: usize>(
         &self,
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
     ) -> SMatrix<T, M, M> {
-        let w = h * self.l;
-        let mut s = SMatrix::<T, M, M>::zeros();
-        for j in 0..M {
-            for i in j..M {
-                let mut v = r[(i, j)];
-                for k in 0..N {
-                    v += w[(i, k)] * self.d[k] * w[(j, k)];
-                }
-                s[(i, j)] = v;
-            }
-        }
-        mirror_lower(&mut s);
-        s
+        self.innovation_with(h, selected_states(h).as_ref(), r)
     }
 
     /// Thornton's modified weighted Gram–Schmidt time update (Thornton & Bierman 1977;
@@ -183,7 +197,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         selected: Option<&[usize; M]>,
         r: &SMatrix<T, M, M>,
     ) -> Result<Innovation<T, M>, Error> {
-        let covariance = self.innovation_covariance(h, r);
+        let covariance = self.innovation_with(h, selected, r);
         let scalars = decorrelate(residual, h, selected, r)?;
         let mut l = self.l;
         let mut d = self.d;
