@@ -340,7 +340,10 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
     ///
     /// # Errors
     /// As [`predict`](Self::predict); the filter is then unchanged.
-    #[inline]
+    // Always inlined: where the step is dropped ([`predict`](Self::predict)), the copy of
+    // it into the caller's frame goes with it (measured 64 instructions per f32 predict
+    // at n = 6, where the compiler had not inlined it).
+    #[inline(always)]
     pub fn predict_step_with<'p, P: ProcessJacobian<T, N, X, U> + ?Sized, U>(
         &mut self,
         process: &'p P,
