@@ -207,26 +207,15 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             let f = scalars.projected(&l, c);
             let v = SVector::<T, N>::from_fn(|k, _| d[k] * f[k]);
             let (nu, r0) = scalars.component(c, &dx, &f, &v)?;
-            // One reciprocal per j: 1/α_j serves D⁺_j now and λ (as 1/β) at the next j.
-            let mut alpha = r0;
-            let mut inv_alpha = T::one() / r0;
-            let mut k = SVector::<T, N>::zeros();
-            for j in (0..N).rev() {
-                if f[j] == T::zero() {
-                    continue;
-                }
-                let (beta, inv_beta) = (alpha, inv_alpha);
-                alpha += f[j] * v[j];
-                inv_alpha = T::one() / alpha;
-                let lambda = -f[j] * inv_beta;
-                d[j] *= beta * inv_alpha;
-                for i in (j + 1)..N {
-                    let lij = l[(i, j)];
-                    l[(i, j)] = lij + lambda * k[i];
-                    k[i] += lij * v[j];
-                }
-                k[j] = v[j];
-            }
+            // A selector's f is zero past the measured state: its sweep skips those j by a
+            // branch; a dense f seldom has a zero, and its sweep runs without the branch,
+            // so that it unrolls (measured 2 741 -> 2 355 instructions per update at
+            // n = 6, m = 2, f64).
+            let (k, inv_alpha) = if scalars.selected.is_some() {
+                bierman::<T, N, true>(&mut l, &mut d, &f, &v, r0)
+            } else {
+                bierman::<T, N, false>(&mut l, &mut d, &f, &v, r0)
+            };
             let e = nu * inv_alpha;
             dx += k * e;
             nis += nu * e;
@@ -243,6 +232,44 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             nis,
         })
     }
+}
+
+/// One component of Bierman's sweep ([`UdFactor::update`]) from $\alpha = r$: $(L, D)$
+/// updated in place, and the unnormalized gain $k = P h^\mathsf{T}$ and $1/\alpha$
+/// returned. A $j$ with $f_j = 0$ changes nothing: with `SKIP` it is passed over by a
+/// branch; without, it is computed with $D_j$ kept by a select ($\lambda = 0$ and
+/// $v_j = 0$ leave $L$ and $k$ as they are, to the sign of a zero), so that the loop has no
+/// branch.
+#[inline(always)]
+fn bierman<T: Real, const N: usize, const SKIP: bool>(
+    l: &mut SMatrix<T, N, N>,
+    d: &mut SVector<T, N>,
+    f: &SVector<T, N>,
+    v: &SVector<T, N>,
+    r: T,
+) -> (SVector<T, N>, T) {
+    // One reciprocal per j: 1/α_j serves D⁺_j now and λ (as 1/β) at the next j.
+    let mut alpha = r;
+    let mut inv_alpha = T::one() / r;
+    let mut k = SVector::<T, N>::zeros();
+    for j in (0..N).rev() {
+        let zero = f[j] == T::zero();
+        if SKIP && zero {
+            continue;
+        }
+        let (beta, inv_beta) = (alpha, inv_alpha);
+        alpha += f[j] * v[j];
+        inv_alpha = T::one() / alpha;
+        let lambda = -f[j] * inv_beta;
+        d[j] *= if zero { T::one() } else { beta * inv_alpha };
+        for i in (j + 1)..N {
+            let lij = l[(i, j)];
+            l[(i, j)] = lij + lambda * k[i];
+            k[i] += lij * v[j];
+        }
+        k[j] = v[j];
+    }
+    (k, inv_alpha)
 }
 
 /// The lower triangle of $P = L D L^\mathsf{T}$, $P_{ij} = \sum_{k \le j} L_{ik} D_k L_{jk}$
