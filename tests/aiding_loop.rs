@@ -376,14 +376,15 @@ struct DragErrors {
 impl ErrorProcess<f64, 2, Drag> for DragErrors {
     fn error_step(
         &self,
-        nominal: &Drag,
+        before: &Drag,
+        _after: &Drag,
         input: &Sample,
         error: &Vector2<f64>,
         step: Step<f64>,
         transition: &mut Matrix2<f64>,
         noise: &mut Matrix2<f64>,
     ) -> Result<Vector2<f64>, Error> {
-        let f = Matrix2::new(0.0, 1.0, 0.0, -2.0 * nominal.c * nominal.v);
+        let f = Matrix2::new(0.0, 1.0, 0.0, -2.0 * before.c * before.v);
         let w = Matrix2::new(0.0, 0.0, 0.0, self.q * (1.0 + input.a * input.a));
         let (mut phi, mut q_d) = van_loan(&f, &w, step.dt)?;
         match input.fault {

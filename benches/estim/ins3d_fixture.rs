@@ -11,11 +11,13 @@
 //! Every subject is one call per step:
 //!
 //! - `mechanization`: [`Strapdown::step`] (pure: the nominal stays at the start);
-//! - `discretize-{van-loan,first-order,trapezoid}`: [`InsErrorModel::discretize`] alone (pure);
+//! - `discretize-{van-loan,first-order,trapezoid}`: [`InsErrorModel::discretize_between`]
+//!   alone (pure): between the start and its step with each increment, the steps taken
+//!   beforehand;
 //! - `propagate-{van-loan,first-order,trapezoid}`: the filter's
 //!   [`propagate`](estim::nav::ErrorStateFilter::propagate) in the Joseph form — the whole
-//!   per-IMU-sample cost: the discretization (which runs one mechanization step for the
-//!   midpoint), the mechanization step and the predict;
+//!   per-IMU-sample cost: the mechanization step, the discretization between its two ends
+//!   and the predict;
 //! - `propagate-first-order-{ud,sqrt}`: the same in the UD and square-root forms;
 //! - `propagate-first-order-k10[-ud|-sqrt]`: with
 //!   [`with_error_interval(10)`](estim::nav::ErrorStateFilter::with_error_interval), the
@@ -29,12 +31,12 @@
 
 #![allow(dead_code)]
 
-use estim::nalgebra::Vector3;
+use estim::nalgebra::{SMatrix, Vector3};
 use estim::nav::earth::Geodetic;
 use estim::nav::{
     Accumulated, Compensation, ErrorInterval, ErrorProcess, ErrorStateFilter, GnssAiding, GnssFix,
-    ImuErrorModel, ImuIncrement, ImuProfile, InsErrorModel, InsGnssFilter, InsSolution, NavState,
-    Strapdown,
+    ImuErrorModel, ImuIncrement, ImuProfile, InsErrorModel, InsGnssFilter, InsSolution,
+    Mechanization, NavState, Strapdown,
 };
 use estim::prelude::*;
 use rand::SeedableRng;
@@ -219,16 +221,32 @@ fn mechanization<T: Real>() -> Subject {
     })
 }
 
-/// The error model's discretization about the start, cycling through the increments.
+/// The error model's discretization between the start and its step with each increment,
+/// cycling through the increments (the steps taken beforehand).
 fn discretize<T: Real, D: Discretizer<T> + 'static>(discretizer: D) -> Subject {
-    let (ins, inputs, dt) = (strapdown::<T>(), increments::<T>(), dt::<T>());
+    let (ins, dt) = (strapdown::<T>(), dt::<T>());
+    let ends: Vec<Strapdown<T>> = increments::<T>()
+        .iter()
+        .map(|input| {
+            let mut after = ins;
+            after.propagate(input, dt).expect("step");
+            after
+        })
+        .collect();
     let model = error_model::<T, D>(discretizer);
+    let (mut phi, mut q) = (SMatrix::zeros(), SMatrix::zeros());
     let mut k = 0;
     Box::new(move || {
-        let step = black_box(&model)
-            .discretize(black_box(&ins), black_box(&inputs[k & (STREAM - 1)]), dt)
+        black_box(&model)
+            .discretize_between(
+                black_box(&ins),
+                black_box(&ends[k & (STREAM - 1)]),
+                dt,
+                &mut phi,
+                &mut q,
+            )
             .expect("discretize");
-        black_box(step);
+        black_box((&phi, &q));
         k += 1;
     })
 }

@@ -72,8 +72,8 @@ pub trait Mechanization<T: Real, const N: usize>: Clone {
 
 /// The error dynamics of one step of a [`Mechanization`]: the linear error model
 /// $\delta x_{k+1} = \Phi_k\\,\delta x_k + w_k$, $E\\{w_k w_k^\mathsf{T}\\} = Q_{d,k}$ (the guide's
-/// [state-space model][], [discretization][]), linearized about the nominal solution and the input
-/// of the step.
+/// [state-space model][], [discretization][]), linearized about the nominal solution over the
+/// step (its two ends, the mechanization before and after the step) and the input of the step.
 ///
 /// [`error_step`](Self::error_step) writes $\Phi_k$ and $Q_{d,k}$ into the caller's storage
 /// and returns the propagated error mean $\Phi_k\\,\delta\hat x$: the loop keeps one pair of
@@ -88,9 +88,14 @@ pub trait Mechanization<T: Real, const N: usize>: Clone {
 ///   [`error_model`](crate::error_model) discretized once (`estim_core::Discretized`), is one.
 /// - A **time-varying** error model implements the trait: the 3-D error model of the guide's
 ///   [3-D strapdown INS][] builds $F(t)$ from the nominal attitude $\hat C_b^n$, specific force
-///   ($\Delta v / dt$ of `input`), velocity and position (Groves eq. 14.63–14.64), and
-///   discretizes it (the guide's [discretization][]: a [`Discretizer`]'s
-///   [`frozen`](estim_core::Discretizer::frozen), which writes into the same storage).
+///   (both the step's means, which the mechanization kept in `after`), velocity and position
+///   (the mean of the two ends) (Groves eq. 14.63–14.64), and discretizes it (the guide's
+///   [discretization][]: a [`Discretizer`]'s [`frozen`](estim_core::Discretizer::frozen),
+///   which writes into the same storage).
+///
+/// The loop takes the mechanization's step first (on a copy) and hands the error process both
+/// ends, so that what the step computed need not be computed again; a model linearized about
+/// the start reads `before` only.
 ///
 /// Because of the blanket implementation, a type cannot be both a [`ProcessJacobian`] (with
 /// no input) and an `ErrorProcess` of its own.
@@ -125,7 +130,8 @@ pub trait Mechanization<T: Real, const N: usize>: Clone {
 ///     }
 /// }
 ///
-/// /// Its error model: δṗ = δv, δv̇ = −2 c v̂ δv + w_a, linearized about the nominal v̂.
+/// /// Its error model: δṗ = δv, δv̇ = −2 c v̂ δv + w_a, linearized about the nominal v̂ at the
+/// /// start of the step.
 /// struct DragErrors {
 ///     accel_psd: f64,
 /// }
@@ -133,14 +139,15 @@ pub trait Mechanization<T: Real, const N: usize>: Clone {
 /// impl ErrorProcess<f64, 2, Drag> for DragErrors {
 ///     fn error_step(
 ///         &self,
-///         nominal: &Drag,
+///         before: &Drag,
+///         _after: &Drag,
 ///         _accel: &f64,
 ///         error: &Vector2<f64>,
 ///         step: Step<f64>,
 ///         transition: &mut Matrix2<f64>,
 ///         noise: &mut Matrix2<f64>,
 ///     ) -> Result<Vector2<f64>, Error> {
-///         let f = Matrix2::new(0.0, 1.0, 0.0, -2.0 * nominal.c * nominal.v);
+///         let f = Matrix2::new(0.0, 1.0, 0.0, -2.0 * before.c * before.v);
 ///         let w = Matrix2::new(0.0, 0.0, 0.0, self.accel_psd);
 ///         VanLoan.frozen(&f, &w, step.dt, transition, noise)?;
 ///         Ok(*transition * error)
@@ -175,8 +182,9 @@ pub trait Mechanization<T: Real, const N: usize>: Clone {
 pub trait ErrorProcess<T: Real, const N: usize, Mech: Mechanization<T, N>> {
     /// $\Phi_k$ into `transition`, $Q_{d,k}$ into `noise`, and the propagated error mean
     /// $\Phi_k\\,\delta\hat x$ returned, for the error state over `step` — the step the
-    /// mechanization is about to take with `input` over `step.dt` from `step.t` —
-    /// linearized about `nominal` (the solution *before* the step) and `input`; `error` is
+    /// mechanization has taken with `input` over `step.dt` from `step.t`, from `before` to
+    /// `after` (`before` after its [`propagate`](Mechanization::propagate)`(input,
+    /// step.dt)`) — linearized about the nominal solution over it and `input`; `error` is
     /// the error mean $\delta\hat x$ at `step.t`. $Q_{d,k}$ must be symmetric positive
     /// semi-definite; the loop checks it and $\Phi_k$ (finite) and refuses them otherwise.
     /// What the storage held before is not read.
@@ -184,10 +192,13 @@ pub trait ErrorProcess<T: Real, const N: usize, Mech: Mechanization<T, N>> {
     /// # Errors
     /// Whatever the model refuses (a discretizer that cannot handle `step.dt`, a nominal
     /// solution it cannot linearize about); the loop then changes nothing (the storage is
-    /// its own scratch, whatever was written into it).
+    /// its own scratch, whatever was written into it, and `after` a copy it drops).
+    // The two ends, the input, the mean, the step and the storage: eight, each needed.
+    #[allow(clippy::too_many_arguments)]
     fn error_step(
         &self,
-        nominal: &Mech,
+        before: &Mech,
+        after: &Mech,
         input: &Mech::Input,
         error: &SVector<T, N>,
         step: Step<T>,
@@ -208,7 +219,8 @@ where
     #[inline]
     fn error_step(
         &self,
-        _nominal: &Mech,
+        _before: &Mech,
+        _after: &Mech,
         _input: &Mech::Input,
         error: &SVector<T, N>,
         step: Step<T>,
@@ -238,9 +250,9 @@ pub enum Compensation {
 /// the guide's [per-sample loop][] for any mechanization and linear [`ErrorProcess`] (the 1-D INS
 /// of [1-D design example][], the 3-D INS/GNSS of [3-D strapdown INS][]).
 ///
-/// - [`propagate`](Self::propagate): the error process gives $(\Phi_k, Q_{d,k})$ of the step,
-///   linearized about the nominal solution before it and the input; the mechanization
-///   integrates the input; and the error filter predicts,
+/// - [`propagate`](Self::propagate): the mechanization integrates the input (on a copy); the
+///   error process gives $(\Phi_k, Q_{d,k})$ of the step, linearized about the nominal
+///   solution over it (its two ends) and the input; and the error filter predicts,
 ///   $\delta\hat x \leftarrow \Phi_k\\,\delta\hat x$,
 ///   $P \leftarrow \Phi_k P \Phi_k^\mathsf{T} + Q_{d,k}$ — at every sample ([`EverySample`],
 ///   the default), or once per interval of `k` samples ([`Accumulated`], below).
@@ -283,7 +295,7 @@ pub enum Compensation {
 /// - [`solution`](Self::solution) and [`error_mean`](Self::error_mean) are current (at
 ///   [`time`](Self::time)): the nominal corrected by $\delta\hat x_{acc}$ — the same
 ///   numbers, bit for bit, as the per-sample loop's from the same state (the error process
-///   is called with the same mean, nominal and input);
+///   is called with the same mean, the same two ends of the step and the same input);
 /// - [`error_estimate`](Self::error_estimate), [`std_devs`](Self::std_devs) and
 ///   [`filter`](Self::filter) are the error filter's as of its last propagation (at
 ///   `filter().time()`, up to `k − 1` samples earlier); call
@@ -586,9 +598,9 @@ where
     F: CovarianceForm,
     I: ErrorInterval<T, N>,
 {
-    /// Propagates over `dt` with `input`: the error process's step about the nominal
-    /// solution before it, then the mechanization; the error filter predicts with that
-    /// step ($\delta\hat x \leftarrow \Phi_k\\,\delta\hat x$,
+    /// Propagates over `dt` with `input`: the mechanization's step (on a copy), then the
+    /// error process's step about the nominal solution over it (its two ends); the error
+    /// filter predicts with that step ($\delta\hat x \leftarrow \Phi_k\\,\delta\hat x$,
     /// $P \leftarrow \Phi_k P \Phi_k^\mathsf{T} + Q_{d,k}$), or, with an interval
     /// $k > 1$ ([`Accumulated`]), accumulates it and predicts with the accumulated step at
     /// the interval's `k`-th sample.
@@ -597,8 +609,8 @@ where
     /// As [`KalmanFilter::predict`] (the step's time, the error process's refusal, a
     /// non-finite $\Phi_k$ or $Q_{d,k}$, a $Q_{d,k}$ asymmetric or with a negative diagonal,
     /// an overflow of the mean or of the accumulated $\Phi_{acc}$, $Q_{acc}$; at the end of
-    /// an interval, the prediction refused); as [`Mechanization::propagate`]. Nothing has
-    /// then changed (the pending interval included).
+    /// an interval, the prediction refused); as [`Mechanization::propagate`] (checked
+    /// first). Nothing has then changed (the pending interval included).
     pub fn propagate(&mut self, input: &Mech::Input, dt: T) -> Result<(), Error> {
         match self.interval.accumulated() {
             Some(a) if a.samples > 1 || a.pending.is_some() => self.propagate_interval(input, dt),
@@ -606,25 +618,26 @@ where
         }
     }
 
-    /// The per-sample loop: the error step about the nominal before the step, into storage
-    /// of this frame; the mechanization's step on a copy; the error filter's predict (which
-    /// changes nothing when it fails); then the copy committed. Only the mechanization
-    /// (a few navigation quantities) is copied, not the error filter.
+    /// The per-sample loop: the mechanization's step on a copy; the error step between the
+    /// two ends, into storage of this frame; the error filter's predict (which changes
+    /// nothing when it fails); then the copy committed. Only the mechanization (a few
+    /// navigation quantities) is copied, not the error filter.
     #[inline]
     fn propagate_sample(&mut self, input: &Mech::Input, dt: T) -> Result<(), Error> {
         let (step, _) = checked_step(self.filter.time(), dt)?;
+        let mut next = self.mechanization.clone();
+        next.propagate(input, dt)?;
         let mut phi = SMatrix::<T, N, N>::zeros();
         let mut q = SMatrix::<T, N, N>::zeros();
         let mean = self.process.error_step(
             &self.mechanization,
+            &next,
             input,
             self.filter.state(),
             step,
             &mut phi,
             &mut q,
         )?;
-        let mut next = self.mechanization.clone();
-        next.propagate(input, dt)?;
         self.filter.predict_linearized(&mean, &phi, &q, dt)?;
         self.mechanization = next;
         Ok(())
@@ -637,16 +650,16 @@ where
             return self.propagate_sample(input, dt);
         };
         let k = interval.samples;
+        let mut next = self.mechanization.clone();
+        next.propagate(input, dt)?;
         let pending = accumulate(
             &self.process,
-            &self.mechanization,
+            (&self.mechanization, &next),
             &self.filter,
             interval.pending.as_ref(),
             input,
             dt,
         )?;
-        let mut next = self.mechanization.clone();
-        next.propagate(input, dt)?;
         if pending.samples >= k {
             predict_pending(&mut self.filter, &pending)?;
             self.store(None);
@@ -785,11 +798,11 @@ fn checked_step<T: Real>(t: T, dt: T) -> Result<(Step<T>, T), Error> {
     Ok((step, end))
 }
 
-/// The pending interval `pending` with the step over `dt` with `input` added (nothing is
-/// committed).
+/// The pending interval `pending` with the step over `dt` with `input`, from `before` to
+/// `after`, added (nothing is committed).
 fn accumulate<T, const N: usize, Mech, Proc, F>(
     process: &Proc,
-    mechanization: &Mech,
+    (before, after): (&Mech, &Mech),
     filter: &KalmanFilter<T, N, F>,
     pending: Option<&Pending<T, N>>,
     input: &Mech::Input,
@@ -808,7 +821,7 @@ where
     let (step, end) = checked_step(t, dt)?;
     let mut phi = SMatrix::<T, N, N>::zeros();
     let mut q = SMatrix::<T, N, N>::zeros();
-    let mean = process.error_step(mechanization, input, &mean, step, &mut phi, &mut q)?;
+    let mean = process.error_step(before, after, input, &mean, step, &mut phi, &mut q)?;
     ensure_finite(&phi, Quantity::TransitionMatrix)?;
     ensure_noise_covariance(&q, Quantity::ProcessNoise)?;
     ensure_finite_result(&mean, Quantity::State)?;

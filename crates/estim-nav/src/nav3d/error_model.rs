@@ -4,6 +4,7 @@
 //! [3-D strapdown INS]: estim_core::guide::strapdown#the-3-d-strapdown-ins
 
 use super::{ERROR_STATES, ImuErrorModel, Strapdown, index, skew};
+use crate::Mechanization;
 use crate::earth::{
     Geodetic, earth_rate, normal_gravity_jacobian, radii_of_curvature, transport_rate, wgs84,
 };
@@ -38,9 +39,10 @@ const NOISE_INPUTS: usize = 12;
 /// $W = G Q G^\mathsf{T} = \mathrm{diag}(0, N_a^2 I, N_g^2 I, q_{b_a} I, q_{b_g} I)$ does not
 /// depend on the attitude ([`noise_intensity`](Self::noise_intensity)).
 ///
-/// [`discretize`](Self::discretize) linearizes about the nominal solution in the middle of
-/// a step (with the step's mean specific force and attitude) and discretizes $(F, W)$ over
-/// it into an [`ErrorStep`] $(\Phi, Q_d)$.
+/// [`discretize_between`](Self::discretize_between) linearizes about the nominal solution in
+/// the middle of a step (with the step's mean specific force and attitude, as the
+/// mechanization kept them) and discretizes $(F, W)$ over it into $(\Phi, Q_d)$;
+/// [`discretize`](Self::discretize) takes the step itself, into an [`ErrorStep`].
 ///
 /// # Generic parameters
 /// - `T`: the scalar.
@@ -277,39 +279,29 @@ impl<T: Real, D: Discretizer<T>> InsErrorModel<T, D> {
     }
 
     /// The error dynamics of one step of `nominal` (the mechanization at the start of the
-    /// step) with `input` over `dt`: $F$ ([`system_matrix`](Self::system_matrix)) at the
-    /// middle of the step, held over it, and $W$, discretized by the model's [`Discretizer`]
-    /// into $(\Phi, Q_d)$ — the exponential midpoint rule, local error $O(\tau^3)$, as
-    /// [`VanLoan`] documents for time-varying models. The middle of the step is the mean of
-    /// the latitude, height and velocity at its two ends (the end from
-    /// [`Strapdown::step`]), the step's mean specific force $\bar f^n$
-    /// ([`Strapdown::mean_specific_force`]) and, in the bias blocks $\mp\hat C^n_b$, the
-    /// step's mean attitude $\bar C^n_b$, both as the mechanization uses them (so that
-    /// $\int_0^\tau C^n_b\\,dt = \bar C^n_b\tau$ while the body turns). $\Phi$ then agrees
-    /// with the Jacobian of the mechanization's step to second order in $\tau$.
-    ///
-    /// Call it before [`propagate`](crate::Mechanization::propagate) moves the nominal
-    /// solution on.
+    /// step) with `input` over `dt`: the step taken on a copy of `nominal`
+    /// ([`propagate`](Mechanization::propagate)), then
+    /// [`discretize_between`](Self::discretize_between) its two ends.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] naming `dt` unless it is finite and $> 0$; as
-    /// [`Strapdown::step`] for a non-finite input; as the discretizer (a non-finite $F$, as
-    /// a step that ends on a pole or overflows gives). A step onto a pole is refused by the
-    /// mechanization's own [`step`](Strapdown::step), which the loop runs next.
+    /// As [`Strapdown::step`] (`dt` not finite and $> 0$, a non-finite input, a step that
+    /// ends on a pole or overflows); as [`discretize_between`](Self::discretize_between).
     pub fn discretize(
         &self,
         nominal: &Strapdown<T>,
         input: &ImuIncrement<T>,
         dt: T,
     ) -> Result<ErrorStep<T>, Error> {
+        let mut after = *nominal;
+        after.propagate(input, dt)?;
         let mut step = ErrorStep {
             transition: SMatrix::zeros(),
             process_noise: SMatrix::zeros(),
             dt,
         };
-        self.discretize_into(
+        self.discretize_between(
             nominal,
-            input,
+            &after,
             dt,
             &mut step.transition,
             &mut step.process_noise,
@@ -317,16 +309,28 @@ impl<T: Real, D: Discretizer<T>> InsErrorModel<T, D> {
         Ok(step)
     }
 
-    /// [`discretize`](Self::discretize) into the caller's storage: $\Phi$ into
-    /// `transition`, $Q_d$ into `process_noise` (the loop's own, so that nothing is copied;
-    /// unspecified after an `Err`).
+    /// The error dynamics of the step over `dt` from `before` to `after` (`before` after
+    /// its [`propagate`](Mechanization::propagate) over `dt`): $F$
+    /// ([`system_matrix`](Self::system_matrix)) at the middle of the step, held over it, and
+    /// $W$, discretized by the model's [`Discretizer`] into $(\Phi, Q_d)$, $\Phi$ into
+    /// `transition`, $Q_d$ into `process_noise` (the aiding loop's own storage, so that
+    /// nothing is copied; unspecified after an `Err`) — the exponential midpoint rule, local
+    /// error $O(\tau^3)$, as [`VanLoan`] documents for time-varying models. The middle of
+    /// the step is the mean of the latitude, height and velocity of the two ends, the step's
+    /// mean specific force $\bar f^n = \Delta v^n_f/\tau$
+    /// ([`Strapdown::specific_force_increment`] of `after`) and, in the bias blocks
+    /// $\mp\hat C^n_b$, the step's mean attitude $\bar C^n_b$
+    /// ([`Strapdown::mean_attitude`] of `after`), both as the mechanization used them (so
+    /// that $\int_0^\tau C^n_b\\,dt = \bar C^n_b\tau$ while the body turns). $\Phi$ then
+    /// agrees with the Jacobian of the mechanization's step to second order in $\tau$.
     ///
     /// # Errors
-    /// As [`discretize`](Self::discretize).
-    pub fn discretize_into(
+    /// [`Error::InvalidParameter`] naming `dt` unless it is finite and $> 0$; as the
+    /// discretizer (a non-finite $F$).
+    pub fn discretize_between(
         &self,
-        nominal: &Strapdown<T>,
-        input: &ImuIncrement<T>,
+        before: &Strapdown<T>,
+        after: &Strapdown<T>,
         dt: T,
         transition: &mut SMatrix<T, ERROR_STATES, ERROR_STATES>,
         process_noise: &mut SMatrix<T, ERROR_STATES, ERROR_STATES>,
@@ -338,13 +342,11 @@ impl<T: Real, D: Discretizer<T>> InsErrorModel<T, D> {
                 requirement: "finite and > 0",
             });
         }
-        // Steps 1–3 of the mechanization's step: its mean attitude and specific force, and
-        // the end of the step for the midpoint.
-        let end = nominal.translation(input, dt)?;
-        let (c_mean, f_n) = (end.mean_attitude, end.dv_f / dt);
-        let mid = midpoint(nominal.nav(), &end.position, &end.velocity);
+        let end = after.nav();
+        let f_n = after.specific_force_increment() / dt;
+        let mid = midpoint(before.nav(), &end.position, &end.velocity);
         self.discretizer.frozen(
-            &self.system_matrix_with(&mid, &f_n, &c_mean),
+            &self.system_matrix_with(&mid, &f_n, after.mean_attitude()),
             &self.noise_intensity(),
             dt,
             transition,
@@ -424,7 +426,7 @@ fn spectral_density<T: Real>(imu: &ImuErrorModel<T>) -> SMatrix<T, NOISE_INPUTS,
 /// covariance every $k$ IMU samples, put the model in the aiding loop
 /// ([`ErrorStateFilter::with_error_interval`](crate::ErrorStateFilter::with_error_interval)),
 /// which accumulates the steps; the loop itself calls
-/// [`discretize_into`](InsErrorModel::discretize_into), into its own storage.
+/// [`discretize_between`](InsErrorModel::discretize_between), into its own storage.
 ///
 /// [state-space model]: estim_core::guide::models#the-state-space-model
 /// [discretization]: estim_core::guide::discretization#three-discretizers
@@ -499,8 +501,9 @@ impl<T: Real> ProcessJacobian<T, ERROR_STATES> for ErrorStep<T> {
 }
 
 /// The 3-D error model in the aiding loop ([`ErrorStateFilter`](crate::ErrorStateFilter)):
-/// each step is [`InsErrorModel::discretize`] about the nominal solution before it, and the
-/// error mean propagates as $\Phi\\,\delta\hat x$ (the guide's [per-sample loop][],
+/// each step is [`InsErrorModel::discretize_between`] its two ends (the mechanization has
+/// taken it; nothing of it is computed again), and the error mean propagates as
+/// $\Phi\\,\delta\hat x$ (the guide's [per-sample loop][],
 /// [3-D strapdown INS][]).
 ///
 /// It is implemented for `f32` and `f64` rather than for every [`Real`]: the loop's
@@ -524,14 +527,15 @@ macro_rules! ins_error_process {
             #[inline]
             fn error_step(
                 &self,
-                nominal: &Strapdown<$scalar>,
-                input: &ImuIncrement<$scalar>,
+                before: &Strapdown<$scalar>,
+                after: &Strapdown<$scalar>,
+                _input: &ImuIncrement<$scalar>,
                 error: &SVector<$scalar, ERROR_STATES>,
                 step: Step<$scalar>,
                 transition: &mut SMatrix<$scalar, ERROR_STATES, ERROR_STATES>,
                 noise: &mut SMatrix<$scalar, ERROR_STATES, ERROR_STATES>,
             ) -> Result<SVector<$scalar, ERROR_STATES>, Error> {
-                self.discretize_into(nominal, input, step.dt, transition, noise)?;
+                self.discretize_between(before, after, step.dt, transition, noise)?;
                 // Closed loop, the error mean is zero between aids, and Φ · 0 is zero (a
                 // non-finite Φ is refused by the predict before the mean is used): not
                 // worth its 225 products.

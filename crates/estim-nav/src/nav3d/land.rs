@@ -610,14 +610,23 @@ macro_rules! land_error_process {
         {
             fn error_step(
                 &self,
-                nominal: &LandVehicle<$scalar, N>,
+                before: &LandVehicle<$scalar, N>,
+                after: &LandVehicle<$scalar, N>,
                 input: &ImuIncrement<$scalar>,
                 error: &SVector<$scalar, N>,
                 step: Step<$scalar>,
                 transition: &mut SMatrix<$scalar, N, N>,
                 noise: &mut SMatrix<$scalar, N, N>,
             ) -> Result<SVector<$scalar, N>, Error> {
-                extended_step(&self.ins, nominal, input, error, step, transition, noise)
+                extended_step(
+                    &self.ins,
+                    (before, after),
+                    input,
+                    error,
+                    step,
+                    transition,
+                    noise,
+                )
             }
         }
     )*};
@@ -625,11 +634,11 @@ macro_rules! land_error_process {
 
 land_error_process!(f32, f64);
 
-/// $\Phi = \mathrm{diag}(\Phi_{15}, I)$, $Q_d = \mathrm{diag}(Q_{d,15}, 0)$ of the step, into
-/// `phi` and `q`; the propagated error mean returned.
+/// $\Phi = \mathrm{diag}(\Phi_{15}, I)$, $Q_d = \mathrm{diag}(Q_{d,15}, 0)$ of the step from
+/// `before` to `after`, into `phi` and `q`; the propagated error mean returned.
 fn extended_step<T: Real, D, const N: usize>(
     ins: &InsErrorModel<T, D>,
-    nominal: &LandVehicle<T, N>,
+    (before, after): (&LandVehicle<T, N>, &LandVehicle<T, N>),
     input: &ImuIncrement<T>,
     error: &SVector<T, N>,
     step: Step<T>,
@@ -642,7 +651,8 @@ where
     let mut phi15 = SMatrix::<T, ERROR_STATES, ERROR_STATES>::zeros();
     let mut q15 = SMatrix::<T, ERROR_STATES, ERROR_STATES>::zeros();
     let mean = ins.error_step(
-        &nominal.ins,
+        &before.ins,
+        &after.ins,
         input,
         &base(error),
         step,

@@ -63,7 +63,17 @@ impl<T: Real> InsSolution<T> {
     /// [3-D strapdown INS]: estim_core::guide::strapdown#the-3-d-strapdown-ins
     pub fn corrected(&self, error: &SVector<T, ERROR_STATES>) -> Self {
         let block = |k: usize| Vector3::new(error[k], error[k + 1], error[k + 2]);
-        let mut position = self.nav.position.displaced(&block(index::POSITION));
+        let dr = block(index::POSITION);
+        // δr = 0 (closed loop between aids) needs no radii: L + δr_N/(R_N + h) with
+        // δr_N = ±0 is L + δr_N to the bit (a zero divided by a positive R_N + h keeps its
+        // sign), and so λ + δr_E/((R_E + h) cos L), for every h > −R_N (R_E ≥ R_N, and
+        // cos L > 0 off the poles).
+        let mut position = if dr == Vector3::zeros() {
+            let p = self.nav.position;
+            Geodetic::new(p.latitude + dr[0], p.longitude + dr[1], p.height - dr[2])
+        } else {
+            self.nav.position.displaced(&dr)
+        };
         position.longitude = wrap_longitude(position.longitude);
         let psi = block(index::ATTITUDE);
         // ψ = 0 leaves the attitude as it is, to the bit (no re-normalization).
@@ -240,7 +250,7 @@ pub(crate) fn mean_rotation<T: Real>(alpha: &Vector3<T>) -> Matrix3<T> {
 /// \bigl(A(\alpha)\\,\upsilon + \beta\bigr)$: the rotation term $\tfrac12\alpha\times\upsilon$
 /// of Groves's eq. 5.98 is already $A(\alpha)\\,\upsilon$'s first order (with the raw
 /// $\alpha$, which is the $\alpha(\tau)$ of the expansion), so only $\beta$ is added. The
-/// error model's $\bar f^n = \Delta v^n_f/\tau$ ([`mean_specific_force`](Self::mean_specific_force)) includes $\beta$;
+/// error model's $\bar f^n = \Delta v^n_f/\tau$ ([`specific_force_increment`](Self::specific_force_increment)) includes $\beta$;
 /// its bias blocks keep $\bar C^n_b$: the biases enter the corrections only through the
 /// difference of the two samples, $-c\\,\delta b_g\times(\tau_{k-1}\upsilon - \tau\upsilon_{k-1})$
 /// in $\beta$ and $-c\\,\delta b_g\times(\tau_{k-1}\alpha - \tau\alpha_{k-1})$ in $\alpha^{\prime}$
@@ -291,6 +301,12 @@ pub struct Strapdown<T: Real> {
     /// The compensated-summation carry of latitude, longitude and height: minus the part
     /// of the accumulated increments the rounded position lost.
     carry: Vector3<T>,
+    /// $\bar C^n_b$ of the last step (step 1; the identity before the first), for the
+    /// error model.
+    mean_attitude: Matrix3<T>,
+    /// $\Delta v^n_f$ of the last step (step 1, the sculling term included; zero before
+    /// the first), for the error model.
+    specific_force_increment: Vector3<T>,
 }
 
 /// Which coning and sculling corrections a [`Strapdown`] makes (Groves §5.5.4; see
@@ -332,6 +348,8 @@ impl<T: Real> Strapdown<T> {
             corrections: IncrementCorrections::TwoSample,
             previous: None,
             carry: Vector3::zeros(),
+            mean_attitude: Matrix3::identity(),
+            specific_force_increment: Vector3::zeros(),
         })
     }
 
@@ -413,43 +431,40 @@ impl<T: Real> Strapdown<T> {
         self.measured_rate - self.solution.gyro_bias
     }
 
-    /// The mean specific force over the step in navigation-frame components,
-    /// $\bar f^n = \Delta v^n_f/\tau = \bigl(\bar C^n_b\\,\upsilon + (I - \tfrac12[\omega_{in}^-\times]\tau)\\,C^n_b(-)\\,\beta\bigr)/\tau$
-    /// (step 1 of the mechanization, with the sculling term $\beta$), from the current nominal
-    /// solution: the $f^n$ of the error model's $[f^n\times]$ block.
-    pub fn mean_specific_force(&self, input: &ImuIncrement<T>, dt: T) -> Vector3<T> {
-        self.step_means(input, dt).1
+    /// The mean attitude over the last step, $\bar C^n_b$ (step 1 of the mechanization; the
+    /// identity before the first): the attitude of the error model's bias blocks
+    /// $\mp\hat C^n_b$ over that step.
+    #[inline]
+    pub fn mean_attitude(&self) -> &Matrix3<T> {
+        &self.mean_attitude
     }
 
-    /// The mean attitude over the step, $\bar C^n_b$ (step 1 of the mechanization), and the
-    /// mean specific force $\bar f^n = \Delta v^n_f/\tau$
-    /// ([`mean_specific_force`](Self::mean_specific_force)).
-    pub(crate) fn step_means(&self, input: &ImuIncrement<T>, dt: T) -> (Matrix3<T>, Vector3<T>) {
-        let s = &self.solution;
-        let (alpha, upsilon) = self.compensated(input, dt);
-        let (_, beta) = self.coning_sculling(&alpha, &upsilon, dt);
-        let w_in =
-            earth_rate(s.nav.position.latitude) + transport_rate(&s.nav.position, &s.nav.velocity);
-        let (c, dv_f) =
-            specific_force_increment(&s.nav.attitude, &w_in, &alpha, &upsilon, &beta, dt);
-        (c, dv_f / dt)
+    /// The specific-force increment of the last step in navigation-frame components,
+    /// $\Delta v^n_f = \bar C^n_b\\,\upsilon + (I - \tfrac12[\omega_{in}^-\times]\tau)\\,C^n_b(-)\\,\beta$
+    /// (step 1 of the mechanization, with the sculling term $\beta$; zero before the first),
+    /// m/s: $\bar f^n = \Delta v^n_f/\tau$ is the $f^n$ of the error model's $[f^n\times]$
+    /// block over that step.
+    #[inline]
+    pub fn specific_force_increment(&self) -> &Vector3<T> {
+        &self.specific_force_increment
     }
 
     /// The two-sample corrections of the step (see the type's documentation): the corrected
     /// rotation vector $\alpha^{\prime} = \alpha + c\\,\alpha_{k-1}\times\alpha$ and the sculling
     /// term $\beta = c\\,(\alpha_{k-1}\times\upsilon + \upsilon_{k-1}\times\alpha)$,
     /// $c = \tau^2/(6\tau_{k-1}(\tau_{k-1} + \tau))$, the previous increments compensated with
-    /// the current bias means; $(\alpha, 0)$ without a previous sample or with
-    /// [`IncrementCorrections::None`].
+    /// the current bias means `means` ([`compensated`](Self::compensated)); $(\alpha, 0)$
+    /// without a previous sample or with [`IncrementCorrections::None`].
     fn coning_sculling(
         &self,
         alpha: &Vector3<T>,
         upsilon: &Vector3<T>,
         dt: T,
+        means: (T, T),
     ) -> (Vector3<T>, Vector3<T>) {
         match (self.corrections, self.previous) {
             (IncrementCorrections::TwoSample, Some((previous, dt_prev))) => {
-                let (alpha_prev, upsilon_prev) = self.compensated_over(&previous, dt, dt_prev);
+                let (alpha_prev, upsilon_prev) = self.compensated(&previous, dt_prev, means);
                 let c = dt * dt / (T::lit(6.0) * dt_prev * (dt_prev + dt));
                 (
                     alpha + alpha_prev.cross(alpha) * c,
@@ -460,28 +475,21 @@ impl<T: Real> Strapdown<T> {
         }
     }
 
-    /// The increments with the biases removed, $\alpha = \Delta\theta - \bar b_g\tau$,
-    /// $\upsilon = \Delta v - \bar b_a\tau$, with each bias's mean over the step
-    /// $\bar b = \hat b^-\\,(1 - e^{-\tau/T_b})\\,T_b/\tau$ (its start value for a random walk).
-    #[inline]
-    fn compensated(&self, input: &ImuIncrement<T>, dt: T) -> (Vector3<T>, Vector3<T>) {
-        self.compensated_over(input, dt, dt)
-    }
-
-    /// `input` over `span` with the biases removed at their means over the current step of
-    /// length `dt`, $\Delta\theta - \bar b_g\\,\mathrm{span}$, $\Delta v - \bar b_a\\,\mathrm{span}$
-    /// (for the previous sample, `span` $= \tau_{k-1}$: the bias's decay between the two
+    /// `input` over `span` with the biases removed at their means over the current step,
+    /// $\Delta\theta - \bar b_g\\,\mathrm{span}$, $\Delta v - \bar b_a\\,\mathrm{span}$, each
+    /// bias's mean over the step $\bar b = \hat b^-\\,(1 - e^{-\tau/T_b})\\,T_b/\tau$ (its start
+    /// value for a random walk), `means` $= (\bar b_g/\hat b_g^-, \bar b_a/\hat b_a^-)$ from
+    /// [`bias_factors`]: for the step's own sample (`span` $= \tau$) $\alpha$ and $\upsilon$;
+    /// for the previous sample, `span` $= \tau_{k-1}$ (the bias's decay between the two
     /// intervals, a relative $\tau/T_b$ of a term that is itself second order, is neglected).
     #[inline]
-    fn compensated_over(
+    fn compensated(
         &self,
         input: &ImuIncrement<T>,
-        dt: T,
         span: T,
+        (mean_g, mean_a): (T, T),
     ) -> (Vector3<T>, Vector3<T>) {
         let s = &self.solution;
-        let (_, mean_g) = bias_factors(self.gyro_bias_rate, dt);
-        let (_, mean_a) = bias_factors(self.accel_bias_rate, dt);
         (
             input.dtheta - s.gyro_bias * (mean_g * span),
             input.dv - s.accel_bias * (mean_a * span),
@@ -496,25 +504,23 @@ impl<T: Real> Strapdown<T> {
     /// [`Error::NonFiniteResult`] for [`Quantity::NominalSolution`] for a non-finite
     /// increment, or a result that is not finite or has reached a pole.
     pub fn step(&self, input: &ImuIncrement<T>, dt: T) -> Result<InsSolution<T>, Error> {
-        self.advance(input, dt).map(|(solution, _)| solution)
+        self.advance(input, dt).map(|advanced| advanced.solution)
     }
 
-    /// [`step`](Self::step) and the position's new compensated-summation carry.
-    /// Steps 1–3 of the mechanization (the specific force, the velocity and the position),
-    /// checked as [`step`](Self::step) checks its input, with what step 4 needs: the error
-    /// model linearizes about the midpoint of these (without the attitude update it does
-    /// not use).
-    pub(crate) fn translation(
-        &self,
-        input: &ImuIncrement<T>,
-        dt: T,
-    ) -> Result<Translation<T>, Error> {
+    /// [`step`](Self::step), with what [`propagate`](Mechanization::propagate) keeps of it:
+    /// the position's new compensated-summation carry, and step 1's $\bar C^n_b$ and
+    /// $\Delta v^n_f$, about which the error model linearizes the step.
+    fn advance(&self, input: &ImuIncrement<T>, dt: T) -> Result<Advanced<T>, Error> {
         check_sample(input, dt)?;
         let s = &self.solution;
         let (pos, v) = (s.nav.position, s.nav.velocity);
         let half = T::lit(0.5);
-        let (alpha, upsilon) = self.compensated(input, dt);
-        let (alpha_coned, beta) = self.coning_sculling(&alpha, &upsilon, dt);
+        // The biases' decay over the step and their means over it, once for the step.
+        let (decay_a, mean_a) = bias_factors(self.accel_bias_rate, dt);
+        let (decay_g, mean_g) = bias_factors(self.gyro_bias_rate, dt);
+        let means = (mean_g, mean_a);
+        let (alpha, upsilon) = self.compensated(input, dt, means);
+        let (alpha_coned, beta) = self.coning_sculling(&alpha, &upsilon, dt, means);
         let w_ie = earth_rate(pos.latitude);
         let w_en = transport_rate(&pos, &v);
         let w_in = w_ie + w_en;
@@ -561,35 +567,6 @@ impl<T: Real> Strapdown<T> {
         position.longitude = wrap_longitude(lon_new);
         position.height = h_new;
 
-        Ok(Translation {
-            mean_attitude,
-            dv_f,
-            position,
-            velocity: v_new,
-            carry: Vector3::new(carry_lat, carry_lon, carry_h),
-            alpha_coned,
-            w_ie,
-            w_en,
-        })
-    }
-
-    fn advance(
-        &self,
-        input: &ImuIncrement<T>,
-        dt: T,
-    ) -> Result<(InsSolution<T>, Vector3<T>), Error> {
-        let Translation {
-            position,
-            velocity: v_new,
-            carry,
-            alpha_coned,
-            w_ie,
-            w_en,
-            ..
-        } = self.translation(input, dt)?;
-        let s = &self.solution;
-        let half = T::lit(0.5);
-
         // 4. Attitude: C(+) = Exp(−ω̄_in τ) C(−) Exp(α) = C(−) Exp(−C(−)ᵀω̄_in τ) Exp(α), the
         // transport rate the mean of the two ends': the two small rotations are combined
         // first, so that where they cancel (at rest) no precision is lost to the large one.
@@ -601,35 +578,31 @@ impl<T: Real> Strapdown<T> {
         attitude.renormalize();
 
         // 5. Biases: the Gauss–Markov means decay.
-        let (decay_a, _) = bias_factors(self.accel_bias_rate, dt);
-        let (decay_g, _) = bias_factors(self.gyro_bias_rate, dt);
         let solution = checked(InsSolution {
             nav: NavState::new(position, v_new, attitude),
             accel_bias: s.accel_bias * decay_a,
             gyro_bias: s.gyro_bias * decay_g,
         })?;
-        Ok((solution, carry))
+        Ok(Advanced {
+            solution,
+            carry: Vector3::new(carry_lat, carry_lon, carry_h),
+            mean_attitude,
+            specific_force_increment: dv_f,
+        })
     }
 }
 
-/// Steps 1–3 of one step of a [`Strapdown`] ([`Strapdown::translation`]).
-pub(crate) struct Translation<T: Real> {
-    /// $\bar C^n_b$, the mean attitude over the step.
-    pub mean_attitude: Matrix3<T>,
-    /// $\Delta v^n_f$, the specific-force increment (the sculling term included).
-    pub dv_f: Vector3<T>,
-    /// The position at the end of the step.
-    pub position: Geodetic<T>,
-    /// The velocity at the end of the step.
-    pub velocity: Vector3<T>,
+/// One step of a [`Strapdown`] ([`Strapdown::advance`]): the new solution and what
+/// [`propagate`](Mechanization::propagate) keeps of the step besides.
+struct Advanced<T: Real> {
+    /// The solution at the end of the step.
+    solution: InsSolution<T>,
     /// The compensated-summation carry of the new position.
     carry: Vector3<T>,
-    /// $\alpha^{\prime}$, the coned rotation vector.
-    alpha_coned: Vector3<T>,
-    /// $\omega_{ie}$ at the start.
-    w_ie: Vector3<T>,
-    /// $\omega_{en}$ at the start.
-    w_en: Vector3<T>,
+    /// $\bar C^n_b$, the mean attitude over the step.
+    mean_attitude: Matrix3<T>,
+    /// $\Delta v^n_f$, the specific-force increment (the sculling term included).
+    specific_force_increment: Vector3<T>,
 }
 
 /// $x + \Delta$ by compensated (Kahan) summation with the carry $c$ of the sums before:
@@ -692,7 +665,11 @@ impl<T: Real> Mechanization<T, ERROR_STATES> for Strapdown<T> {
     /// [`step`](Strapdown::step), committed, the raw `input` and `dt` kept as the previous
     /// sample of the next step's coning and sculling corrections.
     fn propagate(&mut self, input: &ImuIncrement<T>, dt: T) -> Result<(), Error> {
-        (self.solution, self.carry) = self.advance(input, dt)?;
+        let advanced = self.advance(input, dt)?;
+        self.solution = advanced.solution;
+        self.carry = advanced.carry;
+        self.mean_attitude = advanced.mean_attitude;
+        self.specific_force_increment = advanced.specific_force_increment;
         self.measured_rate = input.dtheta / dt;
         self.previous = Some((*input, dt));
         Ok(())
