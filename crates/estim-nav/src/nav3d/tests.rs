@@ -1076,3 +1076,66 @@ fn coning_state_first_sample_reset_and_unequal_intervals() {
     );
     assert!(relative < 1e-2, "{relative:e}");
 }
+
+/// What a `Strapdown` keeps of its last step for the error model: the mean attitude
+/// $\bar C^n_b$ and the specific-force increment $\Delta v^n_f$ of step 1 (the identity and
+/// zero before the first step), against the exact means for a constant body rate about the
+/// body's z axis, $\omega = 1$ rad/s over $\tau = 0.1$ s, level and still at 45° N:
+/// $\frac1\tau\int_0^\tau R_z(\omega t)\\,dt$ has $\sin\theta/\theta$ and $(1 - \cos\theta)/\theta$,
+/// $\theta = \omega\tau$, in its top block. The only difference is the navigation frame's own
+/// turn over the step, $\tfrac12\omega_{in}\tau \approx 4\cdot10^{-6}$ (relative). And the error
+/// model reads exactly these: the first-order $\Phi$ has $[\bar f^n\times]\tau$ with
+/// $\bar f^n = \Delta v^n_f/\tau$ and $-\bar C^n_b\tau$ in its velocity rows.
+#[test]
+fn the_step_means_kept_for_the_error_model() {
+    let imu = tactical::<f64>();
+    let start = NavState::new(
+        Geodetic::from_degrees(45.0, 7.0, 100.0),
+        Vector3::zeros(),
+        NavState::attitude_from_euler(0.0, 0.0, 0.0),
+    );
+    let ins = Strapdown::new(InsSolution::new(start), &imu).unwrap();
+    assert_eq!(ins.mean_attitude(), &Matrix3::identity());
+    assert_eq!(ins.specific_force_increment(), &Vector3::zeros());
+
+    let (w, tau) = (1.0, 0.1);
+    let f_b = Vector3::new(1.0, 0.0, -9.8);
+    let input = ImuIncrement::from_rates(&Vector3::new(0.0, 0.0, w), &f_b, tau);
+    let mut after = ins;
+    after.propagate(&input, tau).unwrap();
+    let theta: f64 = w * tau;
+    let (s, c) = (theta.sin() / theta, (1.0 - theta.cos()) / theta);
+    let mean_rotation = Matrix3::new(s, -c, 0.0, c, s, 0.0, 0.0, 0.0, 1.0);
+    let attitude_error = (after.mean_attitude() - mean_rotation).abs().max();
+    let force_error = (after.specific_force_increment() / tau - mean_rotation * f_b)
+        .abs()
+        .max();
+    println!(
+        "kept step means: mean attitude {attitude_error:.2e}, mean specific force \
+         {force_error:.2e} m/s² from the exact means of a constant body rate"
+    );
+    assert!(attitude_error < 1e-5, "{attitude_error:e}");
+    assert!(force_error < 1e-4, "{force_error:e}");
+    // Without the mean rotation, the east component would be off by (1 − cos θ)/θ · 1 m/s².
+    assert!(c > 0.04);
+
+    let model = InsErrorModel::with_discretizer(imu, FirstOrder).unwrap();
+    let step = model.discretize(&ins, &input, tau).unwrap();
+    let block = |row: usize, col: usize| step.transition.fixed_view::<3, 3>(row, col).into_owned();
+    let f_n = after.specific_force_increment() / tau;
+    assert_eq!(block(index::VELOCITY, index::ATTITUDE), skew(&f_n) * tau);
+    assert_eq!(
+        block(index::VELOCITY, index::ACCEL_BIAS),
+        -after.mean_attitude() * tau
+    );
+
+    // The next step replaces them: a rotation about the body's x axis now.
+    let second = ImuIncrement::from_rates(&Vector3::new(w, 0.0, 0.0), &f_b, tau);
+    let mut next = after;
+    next.propagate(&second, tau).unwrap();
+    assert!((next.mean_attitude() - after.mean_attitude()).abs().max() > 1e-2);
+    assert_ne!(
+        next.specific_force_increment(),
+        after.specific_force_increment()
+    );
+}
