@@ -140,7 +140,8 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         })
     }
 
-    /// $S = W W^\mathsf{T} + R$ with $W = H S$ ([`times_lower`]: rows of $S$ for a selector).
+    /// $S = W W^\mathsf{T} + R$ with $W = H S$ over the lower triangle of $S$ (rows of $S$ for
+    /// a selector).
     fn innovation_covariance<const M: usize>(
         &self,
         h: &SMatrix<T, M, N>,

@@ -109,7 +109,8 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         })
     }
 
-    /// $S = W D W^\mathsf{T} + R$ with $W = H L$ ([`times_lower`]: rows of $L$ for a selector).
+    /// $S = W D W^\mathsf{T} + R$ with $W = H L$ over the lower triangle of $L$ (rows of $L$
+    /// for a selector).
     fn innovation_covariance<const M: usize>(
         &self,
         h: &SMatrix<T, M, N>,
