@@ -439,14 +439,15 @@ pub mod f32_scenario {
     }
 }
 
-/// guide/kalman_filter.md#three-covariance-forms: in f32 the UD and square-root forms stay positive
-/// definite and their σ_p within 1e-3 relative of an f64 run (of the same form) at every sample;
-/// the Joseph form does too or refuses, never `Ok` with an invalid covariance (checked inside the
-/// run). Since issue 25 a factored form also refuses a step whose factor is valid but whose
-/// reconstruction — the covariance its user reads — fails `Estimate::new`'s test: at
-/// `P₀/R = 10¹⁸` that happens in f64 too (after the first fixes). The σ_p comparisons are
-/// made for the runs that refused nothing; every run checks each `Ok` state with
-/// `Estimate::new` and each refusal for an unchanged filter.
+/// guide/kalman_filter.md#what-every-form-guarantees: at `P₀/R = 10¹⁸` no form is ever `Ok`
+/// with an invalid covariance (every run checks each `Ok` state with `Estimate::new` and each
+/// refusal for an unchanged filter). A factored form refuses a step whose factor is valid but
+/// whose reconstruction — the covariance its user reads — fails `Estimate::new`'s test, as
+/// the Joseph form refuses its own: in f64 every form refuses under 2 % of the 10 000 samples
+/// (102–188) and ends at σ_p ≈ √R = 1 mm (within 1 %: the fix dominates); in f32, where
+/// no matrix that near P is a covariance, every form accepts the first fix and refuses every
+/// predict after it (9 900). Where two runs refused nothing, their σ_p agree within 1e-9
+/// (f64 UD and square root) or 1e-3 (f32 against f64).
 #[test]
 fn f32_ins_with_a_huge_prior_and_a_tiny_noise() {
     use f32_scenario::{run, worst};
@@ -465,6 +466,30 @@ fn f32_ins_with_a_huge_prior_and_a_tiny_noise() {
         worst(&joseph32, &joseph64),
         ud64[ud64.len() - 1]
     );
+    for (form, refused) in [
+        ("UD", ud64_refused),
+        ("sqrt", sqrt64_refused),
+        ("Joseph", joseph64_refused),
+    ] {
+        assert!(
+            refused < 200,
+            "f64 {form}: {refused} of 10 000 samples refused"
+        );
+    }
+    for (form, refused) in [
+        ("UD", ud32_refused),
+        ("sqrt", sqrt32_refused),
+        ("Joseph", joseph32_refused),
+    ] {
+        assert_eq!(refused, 9_900, "f32 {form}: refused samples");
+    }
+    for (form, sigma) in [("UD", &ud64), ("sqrt", &sqrt64), ("Joseph", &joseph64)] {
+        let last = sigma[sigma.len() - 1];
+        assert!(
+            (last / 1e-3 - 1.0).abs() < 1e-2,
+            "f64 {form}: final σ_p {last:e}"
+        );
+    }
     if ud64_refused == 0 && sqrt64_refused == 0 {
         assert!(worst(&sqrt64, &ud64) < 1e-9, "{:e}", worst(&sqrt64, &ud64));
     }

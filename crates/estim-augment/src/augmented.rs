@@ -44,7 +44,7 @@ const NOISE_SUM: &str = "AugmentedSystem<T, N1, N2, N, P>: the augmented noise d
 /// use estim_core::{ContinuousLinearSystem, ContinuousNoise};
 /// use nalgebra::{Matrix2, Matrix2x1, Matrix1, Matrix3};
 ///
-/// // guide/aiding.md#the-error-model: a double integrator (δp, δv) driven by −b (Gauss–Markov, σ, τ) and by
+/// // The guide's 1-D error model (chapter aiding): a double integrator (δp, δv) driven by −b (Gauss–Markov, σ, τ) and by
 /// // white −w_a (spectral density N_a²).
 /// let (n_a, sigma, tau) = (9.80665e-3, 6.864655e-2, 6.0);
 /// let integrator = ContinuousLinearSystem::new(Matrix2::new(0.0, 1.0, 0.0, 0.0))?;

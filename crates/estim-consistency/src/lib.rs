@@ -41,7 +41,7 @@
 //! use nalgebra::{Matrix1, Matrix2, RowVector2, Vector2};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
-//! // A constant-velocity target (guide/discretization.md#three-discretizers's double integrator), position measured.
+//! // A constant-velocity target (the double integrator of the guide's chapter on discretization), position measured.
 //! let dt = 0.1_f64;
 //! let q_d = Matrix2::new(dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt) * 0.25;
 //! let process = (

@@ -559,7 +559,7 @@ impl<T: Real> Discretizer<T> for FirstOrder {
     }
 }
 
-/// The trapezoid discretization, the notes' choice (the guide's [discretization][], eq. \[9\],
+/// The trapezoid discretization, the notes' choice (the guide's [discretization][],
 /// \[29\]):
 ///
 /// $$\Phi = I + \bar F\\,dt,\qquad
@@ -1100,7 +1100,7 @@ fn van_loan_input_integral<T: Real, const N: usize>(
 /// use estim_core::prelude::*;
 ///
 /// # fn main() -> Result<(), Error> {
-/// // Gauss–Markov ḃ = −b/τ + w, Q = 2σ²/τ (guide/discretization.md#three-discretizers), started at its steady state σ².
+/// // Gauss–Markov ḃ = −b/τ + w, Q = 2σ²/τ (the guide's chapter on discretization), started at its steady state σ².
 /// let (tau, sigma, dt) = (6.0_f64, 0.07, 0.01);
 /// let system = ContinuousLinearSystem::new(SMatrix::<f64, 1, 1>::new(-1.0 / tau))?;
 /// let noise = ContinuousNoise::new(

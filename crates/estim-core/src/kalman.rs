@@ -56,7 +56,7 @@ pub struct Posterior<T: Real, const N: usize, const M: usize, X: Manifold<T, N> 
 }
 
 /// The measurement update of a Gaussian $(\hat x^-, P^-)$ with residual $\nu$, Jacobian
-/// $H$ and noise $R$ (the guide's [Kalman filter loop][] steps 1–3), for a filter of a new kind
+/// $H$ and noise $R$ (the guide's [Kalman filter loop][] steps 2–4), for a filter of a new kind
 /// built on the library: the Joseph form evaluated as written,
 /// $$K = P^- H^\mathsf{T} S^{-1},\quad S = H P^- H^\mathsf{T} + R,\quad
 ///   \hat x^+ = \hat x^- + K \nu,\quad
@@ -97,11 +97,16 @@ pub fn update_gaussian<T: Real, const N: usize, const M: usize>(
 /// the guide's [covariance forms][].
 ///
 /// - [`predict`](Self::predict): $\hat x^-\_{k+1} = f(\hat x^+\_k)$ ($= \Phi_k \hat x^+\_k$),
-///   $P^-\_{k+1} = \Phi_k P^+\_k \Phi_k^\mathsf{T} + Q_k$ (step 4).
-/// - [`update`](Self::update): gain, estimate and covariance (steps 1–3).
+///   $P^-\_{k+1} = \Phi_k P^+\_k \Phi_k^\mathsf{T} + Q_k$ (step 1).
+/// - [`update`](Self::update): gain, estimate and covariance (steps 2–4).
 ///
 /// A step without a measurement is a predict alone. The time step may change from one
-/// predict to the next. With a nonlinear [`ProcessJacobian`] or [`MeasurementJacobian`] the same
+/// predict to the next: a continuous-time model discretized per step
+/// ([`Discretized`](crate::Discretized))
+/// follows it, while a discrete model ([`DiscreteLinearSystem`](crate::DiscreteLinearSystem),
+/// [`DiscreteNoise`](crate::DiscreteNoise)) is one
+/// fixed step whatever `dt` — the filter's time advances by `dt`, its $\Phi$ and $Q_d$ do
+/// not. With a nonlinear [`ProcessJacobian`] or [`MeasurementJacobian`] the same
 /// two calls are the extended Kalman filter: the models supply $f$, $h$ and their Jacobians.
 ///
 /// The covariance form is a type: [`KalmanFilter::new`] makes the default [`Joseph`] form,
@@ -279,7 +284,7 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
         Ok(())
     }
 
-    /// Projects ahead over `dt` (the guide's [Kalman filter loop][] step 4):
+    /// Projects ahead over `dt` (the guide's [Kalman filter loop][] step 1):
     /// $\hat x^- = f(\hat x^+)$, $P^- = \Phi P^+ \Phi^\mathsf{T} + Q_d$, in the form's way.
     /// A model that stores $\Phi$ and $Q_d$ lends them ([`DiscreteStep::lent`]), so they are
     /// not copied. It is [`predict_step`](Self::predict_step) with the step dropped: one path.
@@ -359,7 +364,7 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
     /// [`predict`](Self::predict) with the step's linearization already computed by the
     /// caller: $\hat x^-$ = `state`, $P^- = \Phi P \Phi^\mathsf{T} + Q_d$ with
     /// $\Phi$ = `transition_matrix` and $Q_d$ = `process_noise`, over `dt` (the guide's
-    /// [Kalman filter loop][] step 4). For a caller that computes $(\hat x^-, \Phi, Q_d)$ into
+    /// [Kalman filter loop][] step 1). For a caller that computes $(\hat x^-, \Phi, Q_d)$ into
     /// its own storage (the aiding loop of `estim_nav`, which linearizes about a nominal
     /// solution): nothing is copied, and the checks and the form's time update are
     /// [`predict`](Self::predict)'s.
@@ -455,7 +460,7 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
         gain_of(&self.factor.covariance(), &lin.h, &s)
     }
 
-    /// Incorporates measurement `z` (the guide's [Kalman filter loop][] steps 1–3) and returns its
+    /// Incorporates measurement `z` (the guide's [Kalman filter loop][] steps 2–4) and returns its
     /// [`Innovation`]. On a manifold (the guide's [states on manifolds][]):
     /// $\hat x^+ = \hat x^- \boxplus \mu$, $\mu = K\nu$, then the covariance reset
     /// $P^+ \leftarrow J(\mu) P^+ J(\mu)^\mathsf{T}$ ([`Manifold::plus_jacobian`]; see the type's

@@ -113,7 +113,7 @@ mod under_test;
 
 pub use covariance::{
     CholeskyFactor, CovarianceFactor, CovarianceForm, DenseFactor, FormKind, Joseph, SquareRoot,
-    Ud, UdFactor,
+    Ud, UdFactor, UnknownForm,
 };
 pub use discretize::{
     Discretized, Discretizer, FirstOrder, Method, Trapezoid, VanLoan, WithIntegration, first_order,

@@ -350,10 +350,9 @@ pub trait SystemJacobian<T: Real, const N: usize, X: Manifold<T, N> = SVector<T,
 /// $Q_d = G_u(x) \Sigma_u G_u(x)^\mathsf{T}$).
 ///
 /// - Discrete: [`covariance`](Self::covariance) is $Q_d$, the covariance of the noise
-///   accumulated over `step` (the guide's [state-space model][] eq. \[6\]).
+///   accumulated over `step` (the guide's [state-space model][]).
 /// - Continuous: it is the intensity $G Q G^\mathsf{T}$ at `step.t`, with $Q$ the spectral
-///   density of the white noise $w$ and $G$ its shaping matrix (the guide's [state-space model][]
-///   eq. \[1\]).
+///   density of the white noise $w$ and $G$ its shaping matrix (the guide's [state-space model][]).
 ///
 /// The stored noises ([`DiscreteNoise`], [`ContinuousNoise`]) implement it for every state
 /// and input type, and lend their matrix.
@@ -384,7 +383,7 @@ pub trait NoiseModel<T: Real, const N: usize, X: Manifold<T, N> = SVector<T, N>,
 }
 
 /// A measurement $z = h(x) + v$, $v \sim \mathcal N(0, R)$, of an `N`-state system with `M`
-/// components (the guide's [state-space model][] eq. \[5\], \[7\]): $h$, $R$ and the residual.
+/// components (the guide's [state-space model][]): $h$, $R$ and the residual.
 ///
 /// That is all a measurement *is*; the filters that linearize need its Jacobian too
 /// ([`MeasurementJacobian`]), a filter that propagates points through $h$ does not. A
@@ -848,7 +847,7 @@ impl<
 }
 
 /// A linear discrete system $x_{k+1} = \Phi x_k + B u_k$ with `NU` inputs (the guide's
-/// [state-space model][] eq. \[4\], [known inputs][]). With no inputs (`NU = 0`,
+/// [state-space model][], [known inputs][]). With no inputs (`NU = 0`,
 /// [`new`](DiscreteLinearSystem::new)) it takes `U = ()` and is [`Linearity::Linear`]; with inputs
 /// ([`with_input`](DiscreteLinearSystem::with_input)) it takes `U = SVector<T, NU>` and is
 /// [`Linearity::Affine`]. It lends its $\Phi$ as its Jacobian.
@@ -964,7 +963,7 @@ impl<T: Real, const N: usize, const NU: usize> SystemJacobian<T, N, SVector<T, N
 }
 
 /// A linear continuous system $\dot x = F x + B u$ with `NU` inputs held over each step
-/// (the guide's [state-space model][] eq. \[1\], [known inputs][]); the noise input $G w$ belongs
+/// (the guide's [state-space model][], [known inputs][]); the noise input $G w$ belongs
 /// to its [`ContinuousNoise`]. With no inputs ([`new`](ContinuousLinearSystem::new)) it takes
 /// `U = ()` and is [`Linearity::Linear`]; with inputs
 /// ([`with_input`](ContinuousLinearSystem::with_input)) it takes `U = SVector<T, NU>` and is
@@ -1082,7 +1081,7 @@ impl<T: Real, const N: usize, const NU: usize> SystemJacobian<T, N, SVector<T, N
 }
 
 /// Discrete process noise with a constant covariance $Q_d$ per step (the guide's
-/// [state-space model][] eq. \[6\]).
+/// [state-space model][]).
 ///
 /// [state-space model]: crate::guide::models#the-state-space-model
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1126,7 +1125,7 @@ impl<T: Real, const N: usize, X: Manifold<T, N>, U> NoiseModel<T, N, X, U> for D
 }
 
 /// Continuous white process noise $G w$, $E\\\\{w(t) w(\tau)^\mathsf{T}\\\\} = Q\\\\,\delta(t-\tau)$,
-/// with `P` noise inputs (the guide's [state-space model][] eq. \[1\]); its intensity
+/// with `P` noise inputs (the guide's [state-space model][]); its intensity
 /// $G Q G^\mathsf{T}$ is what the discretizers use (the guide's [discretization][]).
 ///
 /// # Generic parameters
@@ -1199,8 +1198,7 @@ impl<T: Real, const N: usize, const P: usize, X: Manifold<T, N>, U> NoiseModel<T
     }
 }
 
-/// A linear measurement $z = H x + v$, $v \sim \mathcal N(0, R)$ (the guide's [state-space model][]
-/// eq. \[5\], \[7\]).
+/// A linear measurement $z = H x + v$, $v \sim \mathcal N(0, R)$ (the guide's [state-space model][]).
 ///
 /// [state-space model]: crate::guide::models#the-state-space-model
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1214,8 +1212,14 @@ pub struct LinearMeasurement<T: Real, const N: usize, const M: usize> {
 
 impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
     /// A measurement with matrix $H$ and noise covariance $R$ (finite, symmetric, positive
-    /// semi-definite; a singular $R$ is allowed, and an update whose
-    /// $S = H P H^\mathsf{T} + R$ is then singular is refused at run time).
+    /// semi-definite). A singular $R$ is accepted here, but a noiseless component leaves
+    /// $P^+$ singular along the direction it measures, so an update with it is refused at
+    /// run time even where $S = H P H^\mathsf{T} + R$ is positive definite, with
+    /// [`Error::NotPositiveDefinite`] naming [`Quantity::MeasurementNoise`]: by the UD and
+    /// square-root forms always (at the component's zero variance), by the Joseph form when
+    /// $P^+$ fails its positive-definiteness test — which rounding can let pass, to a
+    /// $P^+$ of eigenvalue $O(\varepsilon)$, for a dense $H$. Give every component a
+    /// variance.
     ///
     /// # Errors
     /// [`Error::NonFinite`] for $H$ or $R$; [`Error::NotSymmetric`],

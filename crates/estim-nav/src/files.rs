@@ -447,7 +447,7 @@ pub type Row<const C: usize> = (u64, [Option<f64>; C]);
 /// ```no_run
 /// use estim_nav::files::{Layout, Need, Records, TimeRule};
 /// # fn main() -> Result<(), estim_nav::files::FileError> {
-/// // An IMU file of guide/recorded_data.md#the-3-d-files (any rate), its first four columns.
+/// // An IMU file in the guide's 3-D file format (chapter recorded_data; any rate), its first four columns.
 /// let layout = Layout {
 ///     columns: [
 ///         ("t", Need::Required),

@@ -61,7 +61,7 @@ pub trait CovarianceForm:
 
 /// The Joseph form (the default): $P$ stored as it is; the update
 /// $P^+ = (I - KH) P^- (I - KH)^\mathsf{T} + K R K^\mathsf{T}$ evaluated as written, a sum of
-/// two positive semi-definite products (the guide's [Kalman filter loop][] step 3), then factorized
+/// two positive semi-definite products (the guide's [Kalman filter loop][] step 4), then factorized
 /// to prove it positive definite. $O(n^3)$ per update.
 ///
 /// [Kalman filter loop]: crate::guide::kalman_filter#the-filter-loop
@@ -105,8 +105,8 @@ impl CovarianceForm for SquareRoot {
 }
 
 /// A covariance form chosen at run time (a command-line flag): parse `joseph`, `ud` or
-/// `sqrt` (also `square-root`), then dispatch to a function generic over
-/// [`CovarianceForm`].
+/// `sqrt` (also `square-root`; lower case, else [`UnknownForm`]), then dispatch to a
+/// function generic over [`CovarianceForm`].
 ///
 /// ```
 /// use estim_core::{FormKind, Joseph, Ud, SquareRoot, CovarianceForm};
@@ -154,20 +154,40 @@ impl core::fmt::Display for FormKind {
 }
 
 impl core::str::FromStr for FormKind {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self, Error> {
+    type Err = UnknownForm;
+    fn from_str(s: &str) -> Result<Self, UnknownForm> {
         match s {
             "joseph" => Ok(FormKind::Joseph),
             "ud" => Ok(FormKind::Ud),
             "sqrt" | "square-root" => Ok(FormKind::SquareRoot),
-            _ => Err(Error::InvalidParameter {
-                name: "covariance form",
-                value: f64::NAN,
-                requirement: "one of joseph, ud, sqrt",
-            }),
+            _ => Err(UnknownForm),
         }
     }
 }
+
+/// The error of parsing a [`FormKind`] from a name that is none of `joseph`, `ud`, `sqrt`
+/// and `square-root` (lower case, as written: `"UD"` is not a name).
+///
+/// ```
+/// use estim_core::{FormKind, UnknownForm};
+/// assert_eq!("UD".parse::<FormKind>(), Err(UnknownForm));
+/// assert_eq!(
+///     UnknownForm.to_string(),
+///     "unknown covariance form: expected joseph, ud, sqrt or square-root (lower case)"
+/// );
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct UnknownForm;
+
+impl core::fmt::Display for UnknownForm {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(
+            "unknown covariance form: expected joseph, ud, sqrt or square-root (lower case)",
+        )
+    }
+}
+
+impl core::error::Error for UnknownForm {}
 
 /// What a filter stores for its covariance under a [`CovarianceForm`], and the steps on it.
 /// Implemented by [`DenseFactor`], [`UdFactor`] and [`CholeskyFactor`]; sealed.
@@ -468,7 +488,13 @@ impl<T: Real, const N: usize> NoiseCheck<T, N> {
     /// [`Quantity::ProcessNoise`]; [`Error::NotPositiveDefinite`] if $Q_d$ is indefinite.
     #[inline]
     pub(crate) fn prove(&self, q: &SMatrix<T, N, N>) -> Result<Option<PsdFactor<T, N>>, Error> {
-        if self.valid && same(&self.q, q) {
+        // Slices compare in a loop that stops at the first difference; nalgebra's matrix
+        // `==` goes entry by entry through its iterators (measured 6 300 instructions at
+        // n = 15, this 10× fewer). A branch-free compare of every entry vectorizes (60–470
+        // fewer instructions) but measured slower: 1.07 → 1.60× the hand-written step's
+        // time at f32 (6, 2), probably its wide loads of the Q_d the model has just written
+        // waiting on the stores.
+        if self.valid && self.q.as_slice() == q.as_slice() {
             return Ok(None);
         }
         ensure_noise_covariance(q, Quantity::ProcessNoise)?;
@@ -492,7 +518,7 @@ impl<T: Real, const N: usize> NoiseCheck<T, N> {
     pub(crate) fn prove_only(&self, q: &SMatrix<T, N, N>) -> Result<bool, Error> {
         if self.valid {
             // The model has handed a Q_d that is not diagonal: no count.
-            if same(&self.q, q) {
+            if self.q.as_slice() == q.as_slice() {
                 return Ok(false);
             }
             ensure_noise_covariance(q, Quantity::ProcessNoise)?;
@@ -528,20 +554,6 @@ impl<T: Real, const N: usize> NoiseCheck<T, N> {
         self.q.copy_from(q);
         self.valid = true;
     }
-}
-
-/// Whether `a` and `b` are equal entry by entry (`==`: a NaN equals nothing), every entry
-/// compared and the results combined without a branch, so that the loop vectorizes:
-/// nalgebra's matrix `==` goes entry by entry through its iterators (measured 6 300
-/// instructions at n = 15), a slice `==` stops at the first difference and compares one
-/// entry at a time (this measured 62 fewer instructions per Joseph predict at n = 6 in
-/// `f64`, 175 in `f32`, 470 per UD predict at n = 15).
-#[inline(always)]
-fn same<T: Real, const N: usize>(a: &SMatrix<T, N, N>, b: &SMatrix<T, N, N>) -> bool {
-    a.as_slice()
-        .iter()
-        .zip(b.as_slice())
-        .fold(true, |all, (x, y)| all & (x == y))
 }
 
 /// The factor $Q_d = G_q D_q G_q^\mathsf{T}$ of the last $Q_d$ a factored form's predict
