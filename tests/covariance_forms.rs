@@ -68,7 +68,15 @@ pub struct Outcome {
     pub result: Result<DMatrix<f64>, estim::Error>,
 }
 
-fn run_form<F: CovarianceForm, const N: usize, const M: usize>(form: F, case: &Case) -> Outcome {
+/// A case's filter at its prior in `form`, its sensor and its measurement.
+fn setup<F: CovarianceForm, const N: usize, const M: usize>(
+    form: F,
+    case: &Case,
+) -> (
+    KalmanFilter<f64, N, F>,
+    LinearMeasurement<f64, N, M>,
+    SVector<f64, M>,
+) {
     let x = SVector::<f64, N>::from_fn(|i, _| case.x[i]);
     let p = to_static::<N, N>(&case.p);
     let z = SVector::<f64, M>::from_fn(|i, _| case.z[i]);
@@ -80,7 +88,11 @@ fn run_form<F: CovarianceForm, const N: usize, const M: usize>(form: F, case: &C
         None => LinearMeasurement::new(to_static::<M, N>(&case.h), r).unwrap(),
     };
     let prior = Estimate::new(x, p).unwrap();
-    let mut kf = KalmanFilter::with_form(form, prior).unwrap();
+    (KalmanFilter::with_form(form, prior).unwrap(), sensor, z)
+}
+
+fn run_form<F: CovarianceForm, const N: usize, const M: usize>(form: F, case: &Case) -> Outcome {
+    let (mut kf, sensor, z) = setup::<F, N, M>(form, case);
     let before = kf;
     let result = kf.update(&sensor, &z).map(|_| {
         let p = kf.covariance();
@@ -236,17 +248,7 @@ fn every_form_reports_the_innovation_covariance_of_its_prior() {
         form: F,
         case: &Case,
     ) -> Option<(DMatrix<f64>, f64)> {
-        let x = SVector::<f64, N>::from_fn(|i, _| case.x[i]);
-        let p = to_static::<N, N>(&case.p);
-        let z = SVector::<f64, M>::from_fn(|i, _| case.z[i]);
-        let r = to_static::<M, M>(&case.r);
-        let sensor = match &case.selector {
-            Some(states) => {
-                LinearMeasurement::selecting(core::array::from_fn(|j| states[j]), r).unwrap()
-            }
-            None => LinearMeasurement::new(to_static::<M, N>(&case.h), r).unwrap(),
-        };
-        let mut kf = KalmanFilter::with_form(form, Estimate::new(x, p).unwrap()).unwrap();
+        let (mut kf, sensor, z) = setup::<F, N, M>(form, case);
         let innovation = kf.update(&sensor, &z).ok()?;
         assert!(
             exactly_symmetric(&innovation.covariance),

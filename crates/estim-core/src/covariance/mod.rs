@@ -25,7 +25,7 @@
 
 use crate::linalg::{
     Ldlt, PsdFactor, Udu, ensure_noise_covariance, entry_sum, first_non_finite, is_finite,
-    psd_factor, solve_unit_upper, udu,
+    mirror_lower, psd_factor, solve_unit_upper, udu,
 };
 use crate::{Error, Innovation, Quantity, Real};
 use core::fmt::Debug;
@@ -257,18 +257,23 @@ pub trait CovarianceFactor<T: Real, const N: usize>:
     ) -> Result<Innovation<T, M>, Error>;
 }
 
-/// $W = H L$ for a lower-triangular $L$ (either factored form's): $W_{ck} = \sum_{i \ge k}
-/// H_{ci} L_{ik}$, the products with the zeros above $L$'s diagonal left out, and for a
-/// selector $H$ (`selected`) row $c$ of $W$ row $s_c$ of $L$, without a product. The same
-/// terms in the same order as the dense product, so the same sums.
+/// $S = W\\,\mathrm{diag}(w)\\,W^\mathsf{T} + R$ with $W = H L$ for the lower-triangular factor
+/// `lower` of either factored form and its weights $w_k$ = `weight(k)` ($D$ for UD, 1 for
+/// the square root), the lower triangle computed and mirrored (exactly symmetric).
+/// $W_{ck} = \sum_{i \ge k} H_{ci} L_{ik}$ leaves out the products with the zeros above
+/// $L$'s diagonal; for a selector $H$ (`selected`) row $c$ of $W$ is row $s_c$ of $L$,
+/// without a product, and each sum stops at the measured state. The same terms in the same
+/// order as the dense products, only exact zeros left out.
 #[inline(always)]
-pub(crate) fn times_lower<T: Real, const N: usize, const M: usize>(
+pub(crate) fn innovation_from_lower<T: Real, const N: usize, const M: usize>(
     h: &SMatrix<T, M, N>,
     lower: &SMatrix<T, N, N>,
+    weight: impl Fn(usize) -> T,
     selected: Option<&[usize; M]>,
-) -> SMatrix<T, M, N> {
-    match selected {
-        Some(states) => SMatrix::from_fn(|c, k| lower[(states[c].min(N - 1), k)]),
+    r: &SMatrix<T, M, M>,
+) -> SMatrix<T, M, M> {
+    let w = match selected {
+        Some(states) => SMatrix::<T, M, N>::from_fn(|c, k| lower[(states[c].min(N - 1), k)]),
         None => SMatrix::from_fn(|c, k| {
             let mut v = T::zero();
             for i in k..N {
@@ -276,7 +281,21 @@ pub(crate) fn times_lower<T: Real, const N: usize, const M: usize>(
             }
             v
         }),
+    };
+    let mut s = SMatrix::<T, M, M>::zeros();
+    for j in 0..M {
+        for i in j..M {
+            let mut v = r[(i, j)];
+            // A selector's rows of the factor end at the measured state.
+            let extent = selected.map_or(N, |st| st[i].min(st[j]).min(N - 1) + 1);
+            for k in 0..extent {
+                v += w[(i, k)] * weight(k) * w[(j, k)];
+            }
+            s[(i, j)] = v;
+        }
     }
+    mirror_lower(&mut s);
+    s
 }
 
 /// A vector measurement as independent scalar ones (the guide's [covariance forms][]):

@@ -4,8 +4,8 @@
 //! [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
 
 use super::{
-    CovarianceFactor, NoiseFactor, check_factored, decorrelate, ensure_reported, narrow, sealed,
-    time_update_refusal, times_lower, usable_pivot, widen,
+    CovarianceFactor, NoiseFactor, check_factored, decorrelate, ensure_reported,
+    innovation_from_lower, narrow, sealed, time_update_refusal, usable_pivot, widen,
 };
 use crate::linalg::{Ldlt, mirror_lower, selected_states};
 use crate::{Error, Innovation, Quantity, Real};
@@ -69,32 +69,6 @@ impl<T: Real, const N: usize> CholeskyFactor<T, N> {
         ensure_reported(lower_covariance(&s))?;
         Ok(Self { s, noise })
     }
-
-    /// $S = W W^\mathsf{T} + R$ with $W = H S$ ([`times_lower`]: rows of $S$ for a
-    /// selector), the selected states of $H$ known.
-    #[inline(always)]
-    fn innovation_with<const M: usize>(
-        &self,
-        h: &SMatrix<T, M, N>,
-        selected: Option<&[usize; M]>,
-        r: &SMatrix<T, M, M>,
-    ) -> SMatrix<T, M, M> {
-        let w = times_lower(h, &self.s, selected);
-        let mut out = SMatrix::<T, M, M>::zeros();
-        for j in 0..M {
-            for i in j..M {
-                let mut v = r[(i, j)];
-                // A selector's rows of the factor end at the measured state.
-                let extent = selected.map_or(N, |st| st[i].min(st[j]).min(N - 1) + 1);
-                for k in 0..extent {
-                    v += w[(i, k)] * w[(j, k)];
-                }
-                out[(i, j)] = v;
-            }
-        }
-        mirror_lower(&mut out);
-        out
-    }
 }
 
 /// Two factors are equal when their $S$ are; the cached factor of $Q_d$ is not compared.
@@ -147,7 +121,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
     ) -> SMatrix<T, M, M> {
-        self.innovation_with(h, selected_states(h).as_ref(), r)
+        innovation_from_lower(h, &self.s, |_| T::one(), selected_states(h).as_ref(), r)
     }
 
     /// The array time update: with $Q_d = G D_q G^\mathsf{T}$, the $2n \times n$ array
@@ -222,7 +196,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         selected: Option<&[usize; M]>,
         r: &SMatrix<T, M, M>,
     ) -> Result<Innovation<T, M>, Error> {
-        let covariance = self.innovation_with(h, selected, r);
+        let covariance = innovation_from_lower(h, &self.s, |_| T::one(), selected, r);
         let scalars = decorrelate(residual, h, selected, r)?;
         let mut s = self.s;
         let mut dx = SVector::<T, N>::zeros();

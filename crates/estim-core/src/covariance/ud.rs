@@ -4,8 +4,8 @@
 //! [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
 
 use super::{
-    CovarianceFactor, NoiseFactor, check_factored, decorrelate, ensure_reported, narrow, sealed,
-    time_update_refusal, times_lower, usable_pivot, widen,
+    CovarianceFactor, NoiseFactor, check_factored, decorrelate, ensure_reported,
+    innovation_from_lower, narrow, sealed, time_update_refusal, usable_pivot, widen,
 };
 use crate::linalg::{Udu, ldl, mirror_lower, selected_states};
 use crate::{Error, Innovation, Quantity, Real};
@@ -42,32 +42,6 @@ impl<T: Real, const N: usize> UdFactor<T, N> {
     #[inline]
     pub fn d(&self) -> &SVector<T, N> {
         &self.d
-    }
-
-    /// [`innovation_covariance`](CovarianceFactor::innovation_covariance) with the selected
-    /// states of $H$ known.
-    #[inline(always)]
-    fn innovation_with<const M: usize>(
-        &self,
-        h: &SMatrix<T, M, N>,
-        selected: Option<&[usize; M]>,
-        r: &SMatrix<T, M, M>,
-    ) -> SMatrix<T, M, M> {
-        let w = times_lower(h, &self.l, selected);
-        let mut s = SMatrix::<T, M, M>::zeros();
-        for j in 0..M {
-            for i in j..M {
-                let mut v = r[(i, j)];
-                // A selector's rows of the factor end at the measured state.
-                let extent = selected.map_or(N, |st| st[i].min(st[j]).min(N - 1) + 1);
-                for k in 0..extent {
-                    v += w[(i, k)] * self.d[k] * w[(j, k)];
-                }
-                s[(i, j)] = v;
-            }
-        }
-        mirror_lower(&mut s);
-        s
     }
 }
 
@@ -116,7 +90,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         h: &SMatrix<T, M, N>,
         r: &SMatrix<T, M, M>,
     ) -> SMatrix<T, M, M> {
-        self.innovation_with(h, selected_states(h).as_ref(), r)
+        innovation_from_lower(h, &self.l, |k| self.d[k], selected_states(h).as_ref(), r)
     }
 
     /// Thornton's modified weighted Gram–Schmidt time update (Thornton & Bierman 1977;
@@ -198,7 +172,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         selected: Option<&[usize; M]>,
         r: &SMatrix<T, M, M>,
     ) -> Result<Innovation<T, M>, Error> {
-        let covariance = self.innovation_with(h, selected, r);
+        let covariance = innovation_from_lower(h, &self.l, |k| self.d[k], selected, r);
         let scalars = decorrelate(residual, h, selected, r)?;
         let mut l = self.l;
         let mut d = self.d;
