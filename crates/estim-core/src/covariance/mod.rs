@@ -298,6 +298,37 @@ pub(crate) fn innovation_from_lower<T: Real, const N: usize, const M: usize>(
     s
 }
 
+/// $(\Phi L)^\mathsf{T}$ in `f64` (the working precision of the factored time updates) for a lower-triangular `lower` ($L$; `UNIT`: its diagonal is 1,
+/// as the UD form's is): $(\Phi L)_{ik} = \sum_{j \ge k} \Phi_{ij} L_{jk}$, the products with
+/// the zeros above $L$'s diagonal left out (and $\Phi_{ik} \cdot 1$ not computed). The rows of
+/// $\Phi L$ as contiguous columns: the first half of the array that the factored time updates
+/// orthogonalize. The same terms in the same order as the dense product, only exact zeros
+/// left out.
+#[inline(always)]
+pub(crate) fn lower_product_transposed<T: Real, const N: usize, const UNIT: bool>(
+    phi: &SMatrix<T, N, N>,
+    lower: &SMatrix<T, N, N>,
+) -> SMatrix<f64, N, N> {
+    // Each entry widened once (N² conversions, where the sums read N³/2 of them).
+    let phi = phi.map(|v| v.to_f64());
+    let lower = lower.map(|v| v.to_f64());
+    let mut out = SMatrix::<f64, N, N>::zeros();
+    for i in 0..N {
+        for k in 0..N {
+            let mut v = if UNIT {
+                phi[(i, k)]
+            } else {
+                phi[(i, k)] * lower[(k, k)]
+            };
+            for j in (k + 1)..N {
+                v += phi[(i, j)] * lower[(j, k)];
+            }
+            out[(k, i)] = v;
+        }
+    }
+    out
+}
+
 /// A vector measurement as independent scalar ones (the guide's [covariance forms][]):
 /// $H^{\prime} = U_R^{-1} H$, $\nu^{\prime} = U_R^{-1}\nu$, variances $D_R$ with
 /// $R = U_R D_R U_R^\mathsf{T}$; a diagonal $R$ is taken as it is (and a selector $H$ stays
@@ -397,15 +428,73 @@ impl<T: Real, const N: usize, const M: usize> Scalars<T, N, M> {
     }
 }
 
-/// The one end of every factored step: the guard (the new `state`, the NIS — −0 for a
-/// predict — and the new factor finite), then its `pivots` ($D$, or the diagonal of $S$)
-/// positive, finite and normal. `Ok` means the new factor may be stored.
+/// The one end of every factored step, and the one test of its `Ok`: the new `state` and
+/// the NIS (−0 for a predict) finite, the new factor's `pivots` ($D$, or the diagonal of
+/// $S$) positive, finite and normal, and the covariance the user reads — `lower`, the lower
+/// triangle of $P$ reconstructed from the new factor exactly as
+/// [`covariance`](CovarianceFactor::covariance) reconstructs it — accepted by
+/// [`ensure_reported`]. `Ok` means the new factor may be stored.
+///
+/// The factor's other entries need no test of their own: a non-finite entry of row $i$
+/// makes $p_{ii}$ non-finite, and the proof refuses that pivot. So only a step that is
+/// refused pays for telling the reasons apart ([`classify_refusal`]), and the reasons are
+/// told in the order of [`check_factored`]: the NIS, the state, an entry of the factor,
+/// a pivot, then the proof's own pivot.
 ///
 /// # Errors
 /// [`Error::NonFiniteResult`] naming the NIS, the state or the covariance;
 /// [`Error::NotPositiveDefinite`] for [`Quantity::Covariance`] naming the pivot.
 #[inline(always)]
-pub(crate) fn check_factored<T: Real, const N: usize>(
+pub(crate) fn ensure_factored<T: Real, const N: usize>(
+    factor: &SMatrix<T, N, N>,
+    pivots: &SVector<T, N>,
+    state: &SVector<T, N>,
+    nis: T,
+    lower: SMatrix<T, N, N>,
+) -> Result<(), Error> {
+    let mut usable = is_finite(entry_sum(state) + nis);
+    for j in 0..N {
+        usable &= usable_pivot(pivots[j]);
+    }
+    let proof = if usable {
+        match ensure_reported(lower) {
+            Ok(()) => return Ok(()),
+            Err(e) => Some(e),
+        }
+    } else {
+        None
+    };
+    Err(classify_refusal(factor, pivots, state, nis, proof))
+}
+
+/// Why [`ensure_factored`] refused a step: the first failure of [`check_factored`], else
+/// the proof's error (`proof`, `None` when the proof was not run).
+#[cold]
+#[inline(never)]
+fn classify_refusal<T: Real, const N: usize>(
+    factor: &SMatrix<T, N, N>,
+    pivots: &SVector<T, N>,
+    state: &SVector<T, N>,
+    nis: T,
+    proof: Option<Error>,
+) -> Error {
+    match check_factored(factor, pivots, state, nis) {
+        Err(e) => e,
+        // Unreachable: a guard that failed is one check_factored repeats.
+        Ok(()) => proof.unwrap_or(Error::NonFiniteResult {
+            quantity: Quantity::Covariance,
+        }),
+    }
+}
+
+/// The reasons [`ensure_factored`] tells apart, in order: the guard (the new `state`, the
+/// NIS and the new factor finite), then its `pivots` positive, finite and normal.
+///
+/// # Errors
+/// [`Error::NonFiniteResult`] naming the NIS, the state or the covariance;
+/// [`Error::NotPositiveDefinite`] for [`Quantity::Covariance`] naming the pivot.
+#[inline(always)]
+fn check_factored<T: Real, const N: usize>(
     factor: &SMatrix<T, N, N>,
     pivots: &SVector<T, N>,
     state: &SVector<T, N>,
@@ -597,46 +686,32 @@ impl<T: Real, const N: usize> NoiseFactor<T, N> {
         }
     }
 
-    /// The factor $Q_d = G D_q G^\mathsf{T}$ of `q` ([`NoiseCheck::prove`]), from the
-    /// cache when `q` is the matrix last factored, and whether it was computed (then
-    /// [`remember`](Self::remember) it once the step is accepted).
+    /// The factor $Q_d = G D_q G^\mathsf{T}$ of `q` when it is not the matrix last factored
+    /// ([`NoiseCheck::prove`]), `None` when it is: then [`factor`](Self::factor) is its
+    /// factor (borrowed, not copied). [`remember`](Self::remember) a computed one once the
+    /// step is accepted.
     ///
     /// # Errors
     /// As [`NoiseCheck::prove`].
     #[inline]
-    pub(crate) fn of(&self, q: &SMatrix<T, N, N>) -> Result<(PsdFactor<T, N>, bool), Error> {
-        Ok(match self.last.prove(q)? {
-            Some(factor) => (factor, true),
-            None => (self.factor, false),
-        })
+    pub(crate) fn fresh(&self, q: &SMatrix<T, N, N>) -> Result<Option<PsdFactor<T, N>>, Error> {
+        self.last.prove(q)
     }
 
-    /// Caches `factor` as the factor of `q`, when [`of`](Self::of) computed it.
+    /// The cached factor (of the last $Q_d$ remembered).
     #[inline]
-    pub(crate) fn remember(&mut self, q: &SMatrix<T, N, N>, factor: &PsdFactor<T, N>, fresh: bool) {
-        if fresh {
+    pub(crate) fn factor(&self) -> &PsdFactor<T, N> {
+        &self.factor
+    }
+
+    /// Caches `fresh`, when [`fresh`](Self::fresh) computed it, as the factor of `q`.
+    #[inline]
+    pub(crate) fn remember(&mut self, q: &SMatrix<T, N, N>, fresh: Option<PsdFactor<T, N>>) {
+        if let Some(factor) = fresh {
             self.last.remember(q);
-            self.factor = *factor;
+            self.factor = factor;
         }
     }
-}
-
-/// The working precision of the factored forms' time updates: `T` widened to `f64` (a
-/// no-op for `f64`). Orthogonalizing in `f32` loses the smallest variances when the largest
-/// are $10^{18}$ times larger (see [`UdFactor`]'s predict); the factors are stored in `T`.
-#[inline(always)]
-pub(crate) fn widen<T: Real, const R: usize, const C: usize>(
-    a: &SMatrix<T, R, C>,
-) -> SMatrix<f64, R, C> {
-    a.map(|v| v.to_f64())
-}
-
-/// `f64` rounded back to `T` (a no-op for `f64`).
-#[inline(always)]
-pub(crate) fn narrow<T: Real, const R: usize, const C: usize>(
-    a: &SMatrix<f64, R, C>,
-) -> SMatrix<T, R, C> {
-    a.map(T::lit)
 }
 
 /// The error of a step whose result is not a covariance: the pivot that failed.

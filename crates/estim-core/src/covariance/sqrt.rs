@@ -4,8 +4,8 @@
 //! [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
 
 use super::{
-    CovarianceFactor, NoiseFactor, check_factored, decorrelate, ensure_reported,
-    innovation_from_lower, narrow, sealed, time_update_refusal, usable_pivot, widen,
+    CovarianceFactor, NoiseFactor, decorrelate, ensure_factored, ensure_reported,
+    innovation_from_lower, lower_product_transposed, sealed, time_update_refusal, usable_pivot,
 };
 use crate::linalg::{Ldlt, mirror_lower, selected_states};
 use crate::{Error, Innovation, Quantity, Real};
@@ -65,8 +65,13 @@ impl<T: Real, const N: usize> CholeskyFactor<T, N> {
                 s[(i, j)] = T::zero();
             }
         }
-        check_factored(&s, &s.diagonal(), &SVector::zeros(), -T::zero())?;
-        ensure_reported(lower_covariance(&s))?;
+        ensure_factored(
+            &s,
+            &s.diagonal(),
+            &SVector::zeros(),
+            -T::zero(),
+            lower_covariance(&s),
+        )?;
         Ok(Self { s, noise })
     }
 }
@@ -142,20 +147,13 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
     ) -> Result<(), Error> {
-        let (g, fresh) = self.noise.of(q)?;
-        let s = householder(
-            &widen(phi),
-            &widen(&self.s),
-            &widen(&g.g),
-            &widen(&g.d),
-            g.diagonal,
-        )
-        .map_err(|(i, sigma)| time_update_refusal(i, sigma))?;
-        let r = narrow::<T, N, N>(&s);
-        check_factored(&r, &r.diagonal(), state, -T::zero())?;
-        ensure_reported(lower_covariance(&r))?;
+        let fresh = self.noise.fresh(q)?;
+        let g = fresh.as_ref().unwrap_or(self.noise.factor());
+        let r = householder(phi, &self.s, &g.g, &g.d, g.diagonal)
+            .map_err(|(i, sigma)| time_update_refusal(i, sigma))?;
+        ensure_factored(&r, &r.diagonal(), state, -T::zero(), lower_covariance(&r))?;
         self.s = r;
-        self.noise.remember(q, &g, fresh);
+        self.noise.remember(q, fresh);
         Ok(())
     }
 
@@ -163,17 +161,15 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
     /// triangularization of [`predict`](Self::predict) with $\Phi = J$ and no $Q_d$ (in
     /// `f64`), its diagonal made positive.
     fn transform(&mut self, j: &SMatrix<T, N, N>) -> Result<(), Error> {
-        let s = householder(
-            &widen(j),
-            &widen(&self.s),
-            &SMatrix::identity(),
+        let r = householder(j, &self.s, &SMatrix::identity(), &SVector::zeros(), true)
+            .map_err(|(i, sigma)| time_update_refusal(i, sigma))?;
+        ensure_factored(
+            &r,
+            &r.diagonal(),
             &SVector::zeros(),
-            true,
-        )
-        .map_err(|(i, sigma)| time_update_refusal(i, sigma))?;
-        let r = narrow::<T, N, N>(&s);
-        check_factored(&r, &r.diagonal(), &SVector::zeros(), -T::zero())?;
-        ensure_reported(lower_covariance(&r))?;
+            -T::zero(),
+            lower_covariance(&r),
+        )?;
         self.s = r;
         Ok(())
     }
@@ -206,7 +202,11 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
             let (nu, r0) = scalars.component(c, &dx, &f, &f)?;
             let mut a = r0.sqrt();
             let mut kbar = SVector::<T, N>::zeros();
-            for j in (0..N).rev() {
+            // A selector's f is row s of S, zero past the measured state s.
+            let top = scalars
+                .selected
+                .map_or(N, |states| states[c].min(N - 1) + 1);
+            for j in (0..top).rev() {
                 let fj = f[j];
                 if fj == T::zero() {
                     continue;
@@ -228,8 +228,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
             nis += e * e;
         }
         let x_new = *x + dx;
-        check_factored(&s, &s.diagonal(), &x_new, nis)?;
-        ensure_reported(lower_covariance(&s))?;
+        ensure_factored(&s, &s.diagonal(), &x_new, nis, lower_covariance(&s))?;
         self.s = s;
         *x = x_new;
         Ok(Innovation {
@@ -259,44 +258,45 @@ fn lower_covariance<T: Real, const N: usize>(s: &SMatrix<T, N, N>) -> SMatrix<T,
 }
 
 /// The Householder triangularization of the time update in `f64` (see
-/// [`CholeskyFactor::predict`]): $S^-$ with a positive diagonal, or the first column whose
-/// norm is not positive and finite.
-fn householder<const N: usize>(
-    phi: &SMatrix<f64, N, N>,
-    s_prior: &SMatrix<f64, N, N>,
-    g: &SMatrix<f64, N, N>,
-    d_noise: &SVector<f64, N>,
+/// [`CholeskyFactor::predict`]): $S^-$ with a positive diagonal, rounded to `T`, or the
+/// first column whose norm is not positive and finite. The inputs are read in `T` and
+/// widened as they are read (no copies for `f64`).
+fn householder<T: Real, const N: usize>(
+    phi: &SMatrix<T, N, N>,
+    s_prior: &SMatrix<T, N, N>,
+    g: &SMatrix<T, N, N>,
+    d_noise: &SVector<T, N>,
     diagonal_noise: bool,
-) -> Result<SMatrix<f64, N, N>, (usize, f64)> {
+) -> Result<SMatrix<T, N, N>, (usize, f64)> {
     // One instance per case, so that every loop bound is known once the loop over the
     // columns is unrolled (with the extent a run-time value the inner loops stayed loops:
     // 2.3× the instructions of the same sweep at n = 3).
     if diagonal_noise {
-        triangularize::<N, true>(phi, s_prior, g, d_noise)
+        triangularize::<T, N, true>(phi, s_prior, g, d_noise)
     } else {
-        triangularize::<N, false>(phi, s_prior, g, d_noise)
+        triangularize::<T, N, false>(phi, s_prior, g, d_noise)
     }
 }
 
 /// [`householder`] for a $G$ that is diagonal (`DIAGONAL`: column $i$ of $G^\mathsf{T}$
 /// below the diagonal stays zero until column $i$ is reached, so its first $i + 1$ rows are
 /// all it has) or dense.
-#[inline(always)]
-fn triangularize<const N: usize, const DIAGONAL: bool>(
-    phi: &SMatrix<f64, N, N>,
-    s_prior: &SMatrix<f64, N, N>,
-    g: &SMatrix<f64, N, N>,
-    d_noise: &SVector<f64, N>,
-) -> Result<SMatrix<f64, N, N>, (usize, f64)> {
-    let mut top = (phi * s_prior).transpose();
-    let mut bottom = g.transpose();
+#[inline(never)]
+fn triangularize<T: Real, const N: usize, const DIAGONAL: bool>(
+    phi: &SMatrix<T, N, N>,
+    s_prior: &SMatrix<T, N, N>,
+    g: &SMatrix<T, N, N>,
+    d_noise: &SVector<T, N>,
+) -> Result<SMatrix<T, N, N>, (usize, f64)> {
+    let mut top = lower_product_transposed::<T, N, false>(phi, s_prior);
+    let mut bottom = SMatrix::<f64, N, N>::zeros();
     for k in 0..N {
-        let root = ComplexField::sqrt(d_noise[k]);
+        let root = ComplexField::sqrt(d_noise[k].to_f64());
         for i in 0..N {
-            bottom[(k, i)] *= root;
+            bottom[(k, i)] = g[(i, k)].to_f64() * root;
         }
     }
-    let mut r = SMatrix::<f64, N, N>::zeros();
+    let mut r = SMatrix::<T, N, N>::zeros();
     for i in 0..N {
         let rows = if DIAGONAL { i + 1 } else { N };
         // x = column i below the diagonal: top rows i.., bottom rows ..rows.
@@ -336,9 +336,9 @@ fn triangularize<const N: usize, const DIAGONAL: bool>(
         }
         // Row i of R, sign-normalized: S⁻ column i.
         let sign = if alpha < 0.0 { -1.0 } else { 1.0 };
-        r[(i, i)] = alpha * sign;
+        r[(i, i)] = T::lit(alpha * sign);
         for c in (i + 1)..N {
-            r[(c, i)] = top[(i, c)] * sign;
+            r[(c, i)] = T::lit(top[(i, c)] * sign);
         }
     }
     Ok(r)

@@ -4,8 +4,8 @@
 //! [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
 
 use super::{
-    CovarianceFactor, NoiseFactor, check_factored, decorrelate, ensure_reported,
-    innovation_from_lower, narrow, sealed, time_update_refusal, usable_pivot, widen,
+    CovarianceFactor, NoiseFactor, decorrelate, ensure_factored, innovation_from_lower,
+    lower_product_transposed, sealed, time_update_refusal, usable_pivot,
 };
 use crate::linalg::{Udu, ldl, mirror_lower, selected_states};
 use crate::{Error, Innovation, Quantity, Real};
@@ -103,7 +103,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
     /// so that $W \bar D W^\mathsf{T} = \Phi P \Phi^\mathsf{T} + Q_d = L^- D^- L^{-\mathsf{T}}$.
     /// Every $D^-\_j$ is a sum of non-negative terms; one that is not positive, finite and
     /// normal refuses the step. The orthogonalization runs in `f64` whatever `T` is
-    /// ([`widen`]): in `f32` the rounding of $w_i - L^-\_{ij} w_j$ is weighted by the largest
+    /// (the inputs widened as they are read, the factor rounded to `T` as it is stored): in `f32` the rounding of $w_i - L^-\_{ij} w_j$ is weighted by the largest
     /// variances, which at $P/R = 10^{18}$ swamps the smallest $D^-\_j$ (σ_p then off by a
     /// factor 16 in the f32 INS scenario of the guide's [covariance forms][]; with the f64
     /// accumulation, 3e-6). Bierman's own single-precision filters accumulated their inner products
@@ -116,38 +116,29 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         phi: &SMatrix<T, N, N>,
         q: &SMatrix<T, N, N>,
     ) -> Result<(), Error> {
-        let (g, fresh) = self.noise.of(q)?;
-        let (l, d) = mwgs(
-            &widen(phi),
-            &widen(&self.l),
-            &widen(&self.d),
-            &widen(&g.g),
-            &widen(&g.d),
-        )
-        .map_err(|(j, dj)| time_update_refusal(j, dj))?;
-        let (l, d) = (narrow::<T, N, N>(&l), narrow::<T, N, 1>(&d));
-        check_factored(&l, &d, state, -T::zero())?;
-        ensure_reported(lower_covariance(&l, &d))?;
+        let fresh = self.noise.fresh(q)?;
+        let g = fresh.as_ref().unwrap_or(self.noise.factor());
+        let (l, d) = mwgs(phi, &self.l, &self.d, &g.g, &g.d)
+            .map_err(|(j, dj)| time_update_refusal(j, dj))?;
+        ensure_factored(&l, &d, state, -T::zero(), lower_covariance(&l, &d))?;
         self.l = l;
         self.d = d;
-        self.noise.remember(q, &g, fresh);
+        self.noise.remember(q, fresh);
         Ok(())
     }
 
     /// $(L, D) \leftarrow$ the factor of $J L D L^\mathsf{T} J^\mathsf{T}$: Thornton's MWGS of
     /// [`predict`](Self::predict) with $\Phi = J$ and no $Q_d$ (in `f64`).
     fn transform(&mut self, j: &SMatrix<T, N, N>) -> Result<(), Error> {
-        let (l, d) = mwgs(
-            &widen(j),
-            &widen(&self.l),
-            &widen(&self.d),
-            &SMatrix::identity(),
+        let (l, d) = mwgs(j, &self.l, &self.d, &SMatrix::identity(), &SVector::zeros())
+            .map_err(|(k, dk)| time_update_refusal(k, dk))?;
+        ensure_factored(
+            &l,
+            &d,
             &SVector::zeros(),
-        )
-        .map_err(|(k, dk)| time_update_refusal(k, dk))?;
-        let (l, d) = (narrow::<T, N, N>(&l), narrow::<T, N, 1>(&d));
-        check_factored(&l, &d, &SVector::zeros(), -T::zero())?;
-        ensure_reported(lower_covariance(&l, &d))?;
+            -T::zero(),
+            lower_covariance(&l, &d),
+        )?;
         self.l = l;
         self.d = d;
         Ok(())
@@ -182,22 +173,22 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             let f = scalars.projected(&l, c);
             let v = SVector::<T, N>::from_fn(|k, _| d[k] * f[k]);
             let (nu, r0) = scalars.component(c, &dx, &f, &v)?;
-            // A selector's f is zero past the measured state: its sweep skips those j by a
-            // branch; a dense f seldom has a zero, and its sweep runs without the branch,
-            // so that it unrolls (measured 2 741 -> 2 355 instructions per update at
-            // n = 6, m = 2, f64).
-            let (k, inv_alpha) = if scalars.selected.is_some() {
-                bierman::<T, N, true>(&mut l, &mut d, &f, &v, r0)
-            } else {
-                bierman::<T, N, false>(&mut l, &mut d, &f, &v, r0)
+            // A selector's f is zero past the measured state: its sweep starts there and
+            // skips other zeros by a branch (measured, f64 update: 22 937 -> 22 097
+            // instructions at n = 15, m = 6, where the branch alone skipped them; a
+            // branch-free sweep from the measured state, 23 527). A dense f seldom has a
+            // zero, and its sweep runs without the branch, so that it unrolls (measured
+            // 2 741 -> 2 355 instructions per update at n = 6, m = 2, f64).
+            let (k, inv_alpha) = match &scalars.selected {
+                Some(states) => bierman::<T, N, true>(&mut l, &mut d, &f, &v, r0, states[c]),
+                None => bierman::<T, N, false>(&mut l, &mut d, &f, &v, r0, N - 1),
             };
             let e = nu * inv_alpha;
             dx += k * e;
             nis += nu * e;
         }
         let x_new = *x + dx;
-        check_factored(&l, &d, &x_new, nis)?;
-        ensure_reported(lower_covariance(&l, &d))?;
+        ensure_factored(&l, &d, &x_new, nis, lower_covariance(&l, &d))?;
         self.l = l;
         self.d = d;
         *x = x_new;
@@ -211,25 +202,28 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
 
 /// One component of Bierman's sweep ([`UdFactor::update`]) from $\alpha = r$: $(L, D)$
 /// updated in place, and the unnormalized gain $k = P h^\mathsf{T}$ and $1/\alpha$
-/// returned. A $j$ with $f_j = 0$ changes nothing: with `SKIP` it is passed over by a
-/// branch; without, it is computed with $D_j$ kept by a select ($\lambda = 0$ and
-/// $v_j = 0$ leave $L$ and $k$ as they are, to the sign of a zero), so that the loop has no
-/// branch.
+/// returned. A $j$ with $f_j = 0$ changes nothing. For a `SELECTOR` of state `last` the
+/// sweep starts at $j$ = `last` ($f$ is row `last` of $L$, zero past it) and passes over
+/// the other zeros by a branch; otherwise every $j$ is computed, a zero $f_j$ with $D_j$
+/// kept by a select ($\lambda = 0$ and $v_j = 0$ leave $L$ and $k$ as they are, to the
+/// sign of a zero), so that the loop has no branch and unrolls.
 #[inline(always)]
-fn bierman<T: Real, const N: usize, const SKIP: bool>(
+fn bierman<T: Real, const N: usize, const SELECTOR: bool>(
     l: &mut SMatrix<T, N, N>,
     d: &mut SVector<T, N>,
     f: &SVector<T, N>,
     v: &SVector<T, N>,
     r: T,
+    last: usize,
 ) -> (SVector<T, N>, T) {
     // One reciprocal per j: 1/α_j serves D⁺_j now and λ (as 1/β) at the next j.
     let mut alpha = r;
     let mut inv_alpha = T::one() / r;
     let mut k = SVector::<T, N>::zeros();
-    for j in (0..N).rev() {
+    let top = if SELECTOR { last.min(N - 1) + 1 } else { N };
+    for j in (0..top).rev() {
         let zero = f[j] == T::zero();
-        if SKIP && zero {
+        if SELECTOR && zero {
             continue;
         }
         let (beta, inv_beta) = (alpha, inv_alpha);
@@ -269,21 +263,25 @@ fn lower_covariance<T: Real, const N: usize>(
 }
 
 /// Thornton's MWGS in `f64` (see [`UdFactor::predict`]): the factor $(L^-, D^-)$ of
-/// $W \bar D W^\mathsf{T}$ with $W = [\Phi L\ \ G]$, $\bar D = \mathrm{diag}(D, D_q)$, or the
-/// first pivot that is not positive and finite. The rows of $W$ are kept as columns of
-/// $W^\mathsf{T}$ (contiguous).
-fn mwgs<const N: usize>(
-    phi: &SMatrix<f64, N, N>,
-    l_prior: &SMatrix<f64, N, N>,
-    d_prior: &SVector<f64, N>,
-    g: &SMatrix<f64, N, N>,
-    d_noise: &SVector<f64, N>,
-) -> Result<(SMatrix<f64, N, N>, SVector<f64, N>), (usize, f64)> {
+/// $W \bar D W^\mathsf{T}$ with $W = [\Phi L\ \ G]$, $\bar D = \mathrm{diag}(D, D_q)$, rounded
+/// to `T`, or the first pivot that is not positive and finite. The rows of $W$ are kept as
+/// columns of $W^\mathsf{T}$ (contiguous), in `f64`; the inputs are read in `T` and widened
+/// as they are read (no copies for `f64`).
+#[inline(always)]
+fn mwgs<T: Real, const N: usize>(
+    phi: &SMatrix<T, N, N>,
+    l_prior: &SMatrix<T, N, N>,
+    d_prior: &SVector<T, N>,
+    g: &SMatrix<T, N, N>,
+    d_noise: &SVector<T, N>,
+) -> Result<(SMatrix<T, N, N>, SVector<T, N>), (usize, f64)> {
     // Columns i of `wa` and `wb` are the two halves of row i of W.
-    let mut wa = (phi * l_prior).transpose();
-    let mut wb = g.transpose();
-    let mut l = SMatrix::<f64, N, N>::identity();
-    let mut d = SVector::<f64, N>::zeros();
+    let mut wa = lower_product_transposed::<T, N, true>(phi, l_prior);
+    let mut wb = SMatrix::<f64, N, N>::from_fn(|k, i| g[(i, k)].to_f64());
+    let d_prior = d_prior.map(|v| v.to_f64());
+    let d_noise = d_noise.map(|v| v.to_f64());
+    let mut l = SMatrix::<T, N, N>::identity();
+    let mut d = SVector::<T, N>::zeros();
     for j in 0..N {
         // c = D̄ w_j, D⁻_j = w_j · c.
         let ca = SVector::<f64, N>::from_fn(|k, _| d_prior[k] * wa[(k, j)]);
@@ -298,13 +296,13 @@ fn mwgs<const N: usize>(
         if !usable_pivot(dj) {
             return Err((j, dj));
         }
-        d[j] = dj;
+        d[j] = T::lit(dj);
         let inv = 1.0 / dj;
         for i in (j + 1)..N {
             let v = dot::<N>(wa.column(i).as_slice(), ca.as_slice())
                 + dot::<N>(wb.column(i).as_slice(), cb.as_slice());
             let lij = v * inv;
-            l[(i, j)] = lij;
+            l[(i, j)] = T::lit(lij);
             for k in 0..N {
                 let w = wa[(k, j)];
                 wa[(k, i)] -= lij * w;

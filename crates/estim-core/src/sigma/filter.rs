@@ -430,10 +430,19 @@ impl<T: Real, const N: usize, S: SigmaPoints<T, N>, X: Manifold<T, N>, F: SigmaP
         let (factor, p) = if F::SQUARE_ROOT {
             // The cache is a copy: kept only if the step succeeds.
             let mut noise = self.factor.noise_cache();
-            let (root, fresh) = noise.of(&q)?;
-            noise.remember(&q, &root, fresh);
+            let fresh = noise.fresh(&q)?;
+            noise.remember(&q, fresh);
             // The deviations are taken about m⁻ itself: no reset.
-            let s = predicted_factor(&self.rule, &x, &l, process, u, step, &centre, &root)?;
+            let s = predicted_factor(
+                &self.rule,
+                &x,
+                &l,
+                process,
+                u,
+                step,
+                &centre,
+                noise.factor(),
+            )?;
             let factor = CholeskyFactor::from_lower(s, noise)?;
             (factor, factor.covariance())
         } else {
