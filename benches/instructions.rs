@@ -47,8 +47,8 @@ use estim::nalgebra::{Const, DimMin};
 use estim::prelude::{Joseph, Real, SquareRoot, Ud};
 use kalman::{
     AdsSubject, BaselineJoseph, BaselineJosephProof, BaselineRank2m, BaselineSqrt,
-    BaselineSqrtProof, BaselineUd, BaselineUdProof, CoreSubject, EstimJoseph, EstimSelectorSubject,
-    EstimSqrt, EstimUd, MulticalcSubject, Subject,
+    BaselineSqrtProof, BaselineUd, BaselineUdProof, EstimJoseph, EstimSelectorSubject, EstimSqrt,
+    EstimUd, MulticalcSubject, Subject,
 };
 use models::Model;
 use sigma::{CkfSubject, GhkfSubject, SrUkfSubject, UkfSubject};
@@ -90,16 +90,13 @@ fn run<T, S: Subject<T, M>, const M: usize>(subject: &mut S, steps: usize, op: O
 
 /// Every implementation the binary runs, by its criterion name (the sigma-point group's
 /// `ekf` is `estim-joseph`).
-const IMPLS: [&str; 22] = [
+const IMPLS: [&str; 19] = [
     "estim-joseph",
     "estim-joseph-selector",
     "estim-ud",
     "estim-ud-selector",
     "estim-sqrt",
     "estim-sqrt-selector",
-    "estim-joseph-core",
-    "estim-ud-core",
-    "estim-sqrt-core",
     "baseline-joseph",
     "baseline-joseph-proof",
     "baseline-ud",
@@ -141,13 +138,6 @@ fn case<T, const N: usize, const M: usize>(
         ),
         "estim-sqrt-selector" => run(
             &mut EstimSelectorSubject::<SquareRoot, T, N, M>::new(model).expect(selector),
-            steps,
-            op,
-        ),
-        "estim-joseph-core" => run(&mut CoreSubject::<Joseph, T, N, M>::new(model), steps, op),
-        "estim-ud-core" => run(&mut CoreSubject::<Ud, T, N, M>::new(model), steps, op),
-        "estim-sqrt-core" => run(
-            &mut CoreSubject::<SquareRoot, T, N, M>::new(model),
             steps,
             op,
         ),

@@ -46,7 +46,7 @@ from pathlib import Path
 
 # The Kalman family (the criterion group kalman/; bench_ratios.py reads its medians by these names).
 IMPLS = ["estim-joseph", "estim-joseph-selector", "estim-ud", "estim-ud-selector", "estim-sqrt",
-         "estim-sqrt-selector", "estim-joseph-core", "estim-ud-core", "estim-sqrt-core", "baseline-joseph", "baseline-joseph-proof", "baseline-ud", "baseline-ud-proof", "baseline-sqrt",
+         "estim-sqrt-selector", "baseline-joseph", "baseline-joseph-proof", "baseline-ud", "baseline-ud-proof", "baseline-sqrt",
          "baseline-sqrt-proof", "baseline-rank2m", "adskalman", "multicalc"]
 # The sigma-point filters (the criterion group sigma/, where estim-joseph is named ekf).
 SIGMA_IMPLS = ["ukf", "ckf", "sr-ukf", "ghkf"]
@@ -75,9 +75,6 @@ RATIOS = [
     ("sqrt/b-sqrt", "estim-sqrt", "baseline-sqrt"),
     ("ud/b-ud-proof", "estim-ud", "baseline-ud-proof"),
     ("sqrt/b-sqrt-proof", "estim-sqrt", "baseline-sqrt-proof"),
-    ("j-core/b-joseph-proof", "estim-joseph-core", "baseline-joseph-proof"),
-    ("ud-core/b-ud-proof", "estim-ud-core", "baseline-ud-proof"),
-    ("sqrt-core/b-sqrt-proof", "estim-sqrt-core", "baseline-sqrt-proof"),
     ("joseph/adskalman", "estim-joseph", "adskalman"),
     ("b-joseph-proof/adskalman", "baseline-joseph-proof", "adskalman"),
     ("b-joseph/rank2m", "baseline-joseph", "baseline-rank2m"),

@@ -38,7 +38,6 @@ use super::models::{self, Model, STREAM};
 use adskalman::{CovarianceUpdateMethod, ObservationModel, TransitionModelLinearNoControl};
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, BenchmarkId, Criterion};
-use estim::CovarianceFactor;
 use estim::nalgebra::{Const, DimMin, SMatrix, SVector};
 use estim::prelude::*;
 use std::hint::black_box;
@@ -165,79 +164,6 @@ impl<F: CovarianceForm, T: Real, const N: usize, const M: usize> Subject<T, M>
     #[inline(always)]
     fn update(&mut self) {
         self.0.update();
-    }
-}
-
-/// The form's own step, without the filter around it: the factor's time and measurement
-/// updates ([`CovarianceFactor`]) called with $\Phi\hat x$, $\nu = z - H\hat x$, $H$ (as a
-/// selector when it is one, found once) and $R$, as the hand-written baselines are called.
-/// What `KalmanFilter` adds to it (the model's step, the checks of $\Phi$, $z$, $h(\hat x)$,
-/// $H$ and $R$, the selector found per update, the time) is the difference from
-/// [`EstimSubject`] in the same form: the cost of the input validation the baselines do not
-/// make. Counted by the instructions bench (`estim-{joseph,ud,sqrt}-core`), not timed.
-#[allow(dead_code)] // the criterion bench includes this file without using it
-pub(crate) struct CoreSubject<F: CovarianceForm, T: Real, const N: usize, const M: usize> {
-    factor: F::Factor<T, N>,
-    x: SVector<T, N>,
-    phi: SMatrix<T, N, N>,
-    q: SMatrix<T, N, N>,
-    h: SMatrix<T, M, N>,
-    r: SMatrix<T, M, M>,
-    selected: Option<[usize; M]>,
-    zs: Vec<SVector<T, M>>,
-    i: usize,
-}
-
-#[allow(dead_code)] // as above
-impl<F: CovarianceForm, T: Real, const N: usize, const M: usize> CoreSubject<F, T, N, M> {
-    pub(crate) fn new(m: &Model<T, N, M>) -> Self {
-        Self {
-            factor: F::Factor::<T, N>::from_covariance(&m.p0).expect("P0 in the form"),
-            x: m.x0,
-            phi: m.phi,
-            q: m.q,
-            h: m.h,
-            r: m.r,
-            selected: selected_states(&m.h),
-            zs: m.measurements.clone(),
-            i: 0,
-        }
-    }
-}
-
-impl<F: CovarianceForm, T: Real, const N: usize, const M: usize> Subject<T, M>
-    for CoreSubject<F, T, N, M>
-{
-    const NAME: &'static str = match F::KIND {
-        FormKind::Joseph => "estim-joseph-core",
-        FormKind::Ud => "estim-ud-core",
-        FormKind::SquareRoot => "estim-sqrt-core",
-    };
-    #[inline(always)]
-    fn predict(&mut self) {
-        let phi = black_box(&self.phi);
-        let x = phi * self.x;
-        self.factor
-            .predict(&x, phi, black_box(&self.q))
-            .expect("estim core predict");
-        self.x = x;
-    }
-    #[inline(always)]
-    fn update(&mut self) {
-        let z = black_box(&self.zs[next(&mut self.i)]);
-        let h = black_box(&self.h);
-        let residual = z - h * self.x;
-        black_box(
-            self.factor
-                .update(
-                    &mut self.x,
-                    &residual,
-                    h,
-                    self.selected.as_ref(),
-                    black_box(&self.r),
-                )
-                .expect("estim core update"),
-        );
     }
 }
 
