@@ -299,7 +299,7 @@ pub(crate) fn innovation_from_lower<T: Real, const N: usize, const M: usize>(
 }
 
 /// $(\Phi L)^\mathsf{T}$ in `f64` (the working precision of the factored time updates) for a lower-triangular `lower` ($L$; `UNIT`: its diagonal is 1,
-/// as the UD form's is): $(\Phi L)_{ik} = \sum_{j \ge k} \Phi_{ij} L_{jk}$, the products with
+/// as the UD form's is): $(\Phi L)\_{ik} = \sum_{j \ge k} \Phi_{ij} L_{jk}$, the products with
 /// the zeros above $L$'s diagonal left out (and $\Phi_{ik} \cdot 1$ not computed). The rows of
 /// $\Phi L$ as contiguous columns: the first half of the array that the factored time updates
 /// orthogonalize. The same terms in the same order as the dense product, only exact zeros
@@ -779,6 +779,71 @@ mod tests {
         check::<DenseFactor<f64, 4>>("joseph");
         check::<UdFactor<f64, 4>>("ud");
         check::<CholeskyFactor<f64, 4>>("sqrt");
+    }
+
+    /// The end-of-step test names what [`check_factored`] names, in its order, though it
+    /// tests only the state, the NIS, the pivots and the proof on the way to an `Ok`: a
+    /// non-finite entry of the factor off its diagonal is caught by the proof (its row's
+    /// variance is not finite) and named as the covariance's overflow.
+    #[test]
+    fn the_end_of_step_test_names_the_reason_of_a_refusal() {
+        let lower = |l: &Matrix4<f64>, d: &Vector4<f64>| {
+            let p = l * Matrix4::from_diagonal(d) * l.transpose();
+            Matrix4::from_fn(|i, j| if i >= j { p[(i, j)] } else { 0.0 })
+        };
+        let mut l = Matrix4::identity();
+        l[(2, 1)] = 0.5;
+        let d = Vector4::new(4.0, 2.0, 1.0, 0.5);
+        let x = Vector4::zeros();
+        assert_eq!(ensure_factored(&l, &d, &x, 0.0, lower(&l, &d)), Ok(()));
+        for bad in [f64::INFINITY, f64::NAN] {
+            let mut m = l;
+            m[(3, 0)] = bad;
+            assert_eq!(
+                ensure_factored(&m, &d, &x, 0.0, lower(&m, &d)),
+                Err(Error::NonFiniteResult {
+                    quantity: Quantity::Covariance
+                }),
+                "{bad}"
+            );
+            // The NIS and then the state are named before the factor.
+            let mut y = x;
+            y[1] = bad;
+            assert_eq!(
+                ensure_factored(&m, &d, &y, 0.0, lower(&m, &d)),
+                Err(Error::NonFiniteResult {
+                    quantity: Quantity::State
+                })
+            );
+            assert_eq!(
+                ensure_factored(&m, &d, &y, bad, lower(&m, &d)),
+                Err(Error::NonFiniteResult {
+                    quantity: Quantity::NormalizedInnovation
+                })
+            );
+        }
+        // A pivot that is not positive is named by its index; one whose reconstruction
+        // fails the proof, by the proof's pivot.
+        let mut e = d;
+        e[2] = -1.0;
+        assert!(matches!(
+            ensure_factored(&l, &e, &x, 0.0, lower(&l, &d)),
+            Err(Error::NotPositiveDefinite {
+                quantity: Quantity::Covariance,
+                pivot: 2,
+                ..
+            })
+        ));
+        let mut singular = lower(&l, &d);
+        singular[(3, 3)] = 0.0;
+        assert!(matches!(
+            ensure_factored(&l, &d, &x, 0.0, singular),
+            Err(Error::NotPositiveDefinite {
+                quantity: Quantity::Covariance,
+                pivot: 3,
+                ..
+            })
+        ));
     }
 
     /// The reset's congruence $P \leftarrow J P J^\mathsf{T}$ in every form: the product to
