@@ -102,12 +102,13 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
     ///   w_i \leftarrow w_i - L^-\_{ij} w_j \quad (i > j),$$
     /// so that $W \bar D W^\mathsf{T} = \Phi P \Phi^\mathsf{T} + Q_d = L^- D^- L^{-\mathsf{T}}$.
     /// Every $D^-\_j$ is a sum of non-negative terms; one that is not positive, finite and
-    /// normal refuses the step. The orthogonalization runs in `f64` whatever `T` is
-    /// (the inputs widened as they are read, the factor rounded to `T` as it is stored): in `f32` the rounding of $w_i - L^-\_{ij} w_j$ is weighted by the largest
-    /// variances, which at $P/R = 10^{18}$ swamps the smallest $D^-\_j$ (σ_p then off by a
-    /// factor 16 in the f32 INS scenario of the guide's [covariance forms][]; with the f64
-    /// accumulation, 3e-6). Bierman's own single-precision filters accumulated their inner products
-    /// in double precision for the same reason.
+    /// normal refuses the step. The orthogonalization runs in `f64` whatever `T` is (the
+    /// inputs widened as they are read, the factor rounded to `T` as it is stored): in
+    /// `f32` the rounding of $w_i - L^-\_{ij} w_j$ is weighted by the largest variances,
+    /// which at $P/R = 10^{18}$ swamps the smallest $D^-\_j$ (σ_p then off by a factor 16
+    /// in the f32 INS scenario of the guide's [covariance forms][]; with the f64
+    /// accumulation, 3e-6). Bierman's own single-precision filters accumulated their inner
+    /// products in double precision for the same reason.
     ///
     /// [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
     fn predict(
