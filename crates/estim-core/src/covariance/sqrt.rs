@@ -297,49 +297,63 @@ fn triangularize<T: Real, const N: usize, const DIAGONAL: bool>(
         }
     }
     let mut r = SMatrix::<T, N, N>::zeros();
-    for i in 0..N {
-        let rows = if DIAGONAL { i + 1 } else { N };
-        // x = column i below the diagonal: top rows i.., bottom rows ..rows.
-        let mut sigma2 = 0.0;
+    // Measured, f64 (3, 1) predict: 885 -> 694 instructions with the columns written out
+    // (unrolled!), (6, 3) 4 331 -> 3 569.
+    unrolled!(N, i => {
+        reflect::<T, N, DIAGONAL>(i, &mut top, &mut bottom, &mut r)?;
+    });
+    Ok(r)
+}
+
+/// Column `i` of [`triangularize`]: the Householder reflection that takes the column below
+/// the diagonal (top rows `i..`, bottom rows `..rows`) to $\alpha e_0$, applied to the
+/// columns after it, and row `i` of $R$, sign-normalized, stored as column `i` of $S^-$.
+#[inline(always)]
+fn reflect<T: Real, const N: usize, const DIAGONAL: bool>(
+    i: usize,
+    top: &mut SMatrix<f64, N, N>,
+    bottom: &mut SMatrix<f64, N, N>,
+    r: &mut SMatrix<T, N, N>,
+) -> Result<(), (usize, f64)> {
+    let rows = if DIAGONAL { i + 1 } else { N };
+    let mut sigma2 = 0.0;
+    for k in i..N {
+        sigma2 += top[(k, i)] * top[(k, i)];
+    }
+    for k in 0..rows {
+        sigma2 += bottom[(k, i)] * bottom[(k, i)];
+    }
+    let sigma = ComplexField::sqrt(sigma2);
+    if !usable_pivot(sigma) {
+        return Err((i, sigma));
+    }
+    let x0 = top[(i, i)];
+    let alpha = if x0 > 0.0 { -sigma } else { sigma };
+    // v = x − α e₀, β = 1 / (σ (σ + |x₀|)).
+    top[(i, i)] = x0 - alpha;
+    let beta = 1.0 / (sigma * (sigma + x0.abs()));
+    for c in (i + 1)..N {
+        let mut t = 0.0;
         for k in i..N {
-            sigma2 += top[(k, i)] * top[(k, i)];
+            t += top[(k, i)] * top[(k, c)];
         }
         for k in 0..rows {
-            sigma2 += bottom[(k, i)] * bottom[(k, i)];
+            t += bottom[(k, i)] * bottom[(k, c)];
         }
-        let sigma = ComplexField::sqrt(sigma2);
-        if !usable_pivot(sigma) {
-            return Err((i, sigma));
+        let t = t * beta;
+        for k in i..N {
+            let v = top[(k, i)];
+            top[(k, c)] -= t * v;
         }
-        let x0 = top[(i, i)];
-        let alpha = if x0 > 0.0 { -sigma } else { sigma };
-        // v = x − α e₀, β = 1 / (σ (σ + |x₀|)).
-        top[(i, i)] = x0 - alpha;
-        let beta = 1.0 / (sigma * (sigma + x0.abs()));
-        for c in (i + 1)..N {
-            let mut t = 0.0;
-            for k in i..N {
-                t += top[(k, i)] * top[(k, c)];
-            }
-            for k in 0..rows {
-                t += bottom[(k, i)] * bottom[(k, c)];
-            }
-            let t = t * beta;
-            for k in i..N {
-                let v = top[(k, i)];
-                top[(k, c)] -= t * v;
-            }
-            for k in 0..rows {
-                let v = bottom[(k, i)];
-                bottom[(k, c)] -= t * v;
-            }
-        }
-        // Row i of R, sign-normalized: S⁻ column i.
-        let sign = if alpha < 0.0 { -1.0 } else { 1.0 };
-        r[(i, i)] = T::lit(alpha * sign);
-        for c in (i + 1)..N {
-            r[(c, i)] = T::lit(top[(i, c)] * sign);
+        for k in 0..rows {
+            let v = bottom[(k, i)];
+            bottom[(k, c)] -= t * v;
         }
     }
-    Ok(r)
+    let sign = if alpha < 0.0 { -1.0 } else { 1.0 };
+    r[(i, i)] = T::lit(alpha * sign);
+    for c in (i + 1)..N {
+        r[(c, i)] = T::lit(top[(i, c)] * sign);
+    }
+    Ok(())
 }

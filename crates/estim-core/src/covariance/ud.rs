@@ -283,38 +283,56 @@ fn mwgs<T: Real, const N: usize>(
     let d_noise = d_noise.map(|v| v.to_f64());
     let mut l = SMatrix::<T, N, N>::identity();
     let mut d = SVector::<T, N>::zeros();
-    for j in 0..N {
-        // c = D̄ w_j, D⁻_j = w_j · c.
-        let ca = SVector::<f64, N>::from_fn(|k, _| d_prior[k] * wa[(k, j)]);
-        let cb = SVector::<f64, N>::from_fn(|k, _| d_noise[k] * wb[(k, j)]);
-        let mut dj = 0.0;
+    // The rows written out one by one up to six (unrolled!): measured, f64 (6, 3) UD
+    // predict 3 632 -> 3 277 instructions.
+    unrolled!(N, j => {
+        orthogonalize(j, &mut wa, &mut wb, &d_prior, &d_noise, &mut l, &mut d)?;
+    });
+    Ok((l, d))
+}
+
+/// Row `j` of [`mwgs`]: $D^-\_j = w_j \bar D w_j^\mathsf{T}$, then row `j` removed from the
+/// rows after it ($L^-\_{ij}$, $w_i \leftarrow w_i - L^-\_{ij} w_j$).
+#[inline(always)]
+fn orthogonalize<T: Real, const N: usize>(
+    j: usize,
+    wa: &mut SMatrix<f64, N, N>,
+    wb: &mut SMatrix<f64, N, N>,
+    d_prior: &SVector<f64, N>,
+    d_noise: &SVector<f64, N>,
+    l: &mut SMatrix<T, N, N>,
+    d: &mut SVector<T, N>,
+) -> Result<(), (usize, f64)> {
+    // c = D̄ w_j, D⁻_j = w_j · c.
+    let ca = SVector::<f64, N>::from_fn(|k, _| d_prior[k] * wa[(k, j)]);
+    let cb = SVector::<f64, N>::from_fn(|k, _| d_noise[k] * wb[(k, j)]);
+    let mut dj = 0.0;
+    for k in 0..N {
+        dj += wa[(k, j)] * ca[k];
+    }
+    for k in 0..N {
+        dj += wb[(k, j)] * cb[k];
+    }
+    if !usable_pivot(dj) {
+        return Err((j, dj));
+    }
+    d[j] = T::lit(dj);
+    let inv = 1.0 / dj;
+    for i in (j + 1)..N {
+        let v = dot::<N>(wa.column(i).as_slice(), ca.as_slice())
+            + dot::<N>(wb.column(i).as_slice(), cb.as_slice());
+        let lij = v * inv;
+        l[(i, j)] = T::lit(lij);
         for k in 0..N {
-            dj += wa[(k, j)] * ca[k];
+            let w = wa[(k, j)];
+            wa[(k, i)] -= lij * w;
         }
         for k in 0..N {
-            dj += wb[(k, j)] * cb[k];
-        }
-        if !usable_pivot(dj) {
-            return Err((j, dj));
-        }
-        d[j] = T::lit(dj);
-        let inv = 1.0 / dj;
-        for i in (j + 1)..N {
-            let v = dot::<N>(wa.column(i).as_slice(), ca.as_slice())
-                + dot::<N>(wb.column(i).as_slice(), cb.as_slice());
-            let lij = v * inv;
-            l[(i, j)] = T::lit(lij);
-            for k in 0..N {
-                let w = wa[(k, j)];
-                wa[(k, i)] -= lij * w;
-            }
-            for k in 0..N {
-                let w = wb[(k, j)];
-                wb[(k, i)] -= lij * w;
-            }
+            let w = wb[(k, j)];
+            wb[(k, i)] -= lij * w;
         }
     }
-    Ok((l, d))
+    Ok(())
 }
 
 /// $\sum_k x_k y_k$ over `N` terms: serially for `N < 8`, from eight on in four interleaved
