@@ -218,28 +218,56 @@ fn bierman<T: Real, const N: usize, const SELECTOR: bool>(
     last: usize,
 ) -> (SVector<T, N>, T) {
     // One reciprocal per j: 1/α_j serves D⁺_j now and λ (as 1/β) at the next j.
-    let mut alpha = r;
-    let mut inv_alpha = T::one() / r;
+    let (alpha, inv_alpha) = (r, T::one() / r);
     let mut k = SVector::<T, N>::zeros();
     let top = if SELECTOR { last.min(N - 1) + 1 } else { N };
-    for j in (0..top).rev() {
-        let zero = f[j] == T::zero();
-        if SELECTOR && zero {
-            continue;
+    let mut alpha_inv = (alpha, inv_alpha);
+    if SELECTOR && N <= 6 {
+        // A selector's sweep written out (unrolled!), every inner bound a constant:
+        // measured, f64 update (3, 1) 540 -> 504 instructions, (6, 3) 2 465 -> 2 140. (The
+        // dense sweep, without a branch, the compiler unrolls itself; written out it
+        // measured 92 more at (6, 2).)
+        unrolled!(N, step => {
+            let j = N - 1 - step;
+            if j < top && !(SELECTOR && f[j] == T::zero()) {
+                sweep_column(j, &mut alpha_inv, l, d, f, v, &mut k);
+            }
+        });
+    } else {
+        for j in (0..top).rev() {
+            if SELECTOR && f[j] == T::zero() {
+                continue;
+            }
+            sweep_column(j, &mut alpha_inv, l, d, f, v, &mut k);
         }
-        let (beta, inv_beta) = (alpha, inv_alpha);
-        alpha += f[j] * v[j];
-        inv_alpha = T::one() / alpha;
-        let lambda = -f[j] * inv_beta;
-        d[j] *= if zero { T::one() } else { beta * inv_alpha };
-        for i in (j + 1)..N {
-            let lij = l[(i, j)];
-            l[(i, j)] = lij + lambda * k[i];
-            k[i] += lij * v[j];
-        }
-        k[j] = v[j];
     }
-    (k, inv_alpha)
+    (k, alpha_inv.1)
+}
+
+/// Column `j` of [`bierman`]'s sweep, with $(\alpha, 1/\alpha)$ so far.
+#[inline(always)]
+fn sweep_column<T: Real, const N: usize>(
+    j: usize,
+    alpha_inv: &mut (T, T),
+    l: &mut SMatrix<T, N, N>,
+    d: &mut SVector<T, N>,
+    f: &SVector<T, N>,
+    v: &SVector<T, N>,
+    k: &mut SVector<T, N>,
+) {
+    let zero = f[j] == T::zero();
+    let (beta, inv_beta) = *alpha_inv;
+    let alpha = beta + f[j] * v[j];
+    let inv_alpha = T::one() / alpha;
+    *alpha_inv = (alpha, inv_alpha);
+    let lambda = -f[j] * inv_beta;
+    d[j] *= if zero { T::one() } else { beta * inv_alpha };
+    for i in (j + 1)..N {
+        let lij = l[(i, j)];
+        l[(i, j)] = lij + lambda * k[i];
+        k[i] += lij * v[j];
+    }
+    k[j] = v[j];
 }
 
 /// The lower triangle of $P = L D L^\mathsf{T}$, $P_{ij} = \sum_{k \le j} L_{ik} D_k L_{jk}$
