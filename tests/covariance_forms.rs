@@ -627,6 +627,112 @@ macro_rules! each_form {
     }};
 }
 
+/// A [`LinearMeasurement`] as a model that declares nothing would hand it over: its $h$,
+/// its Jacobian and its $R$, without [`MeasurementJacobian::linear`], so that the filter
+/// checks $H$ and $R$ and scans $H$ at every update.
+struct Undeclared<'a, const N: usize, const M: usize>(&'a LinearMeasurement<f64, N, M>);
+
+impl<const N: usize, const M: usize> MeasurementModel<f64, N, M> for Undeclared<'_, N, M> {
+    fn measurement(&self, x: &SVector<f64, N>) -> Result<SVector<f64, M>, estim::Error> {
+        self.0.measurement(x)
+    }
+    fn noise_covariance(&self) -> Lent<'_, SMatrix<f64, M, M>> {
+        self.0.noise_covariance()
+    }
+}
+
+impl<const N: usize, const M: usize> MeasurementJacobian<f64, N, M> for Undeclared<'_, N, M> {
+    fn jacobian(&self, x: &SVector<f64, N>) -> Result<Lent<'_, SMatrix<f64, M, N>>, estim::Error> {
+        self.0.jacobian(x)
+    }
+}
+
+/// A measurement that declares itself linear ([`LinearMeasurement`], whose $H$ and $R$ were
+/// checked and whose selector was found when it was made) updates every form exactly as
+/// the same measurement handed over by a model that declares nothing: the same innovation,
+/// state and covariance to the bit over 200 predicts and updates, for a selector $H$ and a
+/// dense one with a correlated $R$, through the `&H` a filter may be handed; and the same
+/// refusals, naming the same quantity (a non-finite $z$, an $R = 0$ fix repeated until
+/// $P^+$ is singular along it), with the filter left as it was.
+#[test]
+fn a_declared_linear_measurement_updates_as_one_that_declares_nothing() {
+    fn check<F: CovarianceForm>(form: F) {
+        let phi = SMatrix::<f64, 4, 4>::from_fn(|i, j| match j as i64 - i as i64 {
+            0 => 1.0,
+            1 => 0.1,
+            _ => 0.0,
+        });
+        let q =
+            SMatrix::<f64, 4, 4>::from_fn(|i, j| if i == j { 1e-3 * (i + 1) as f64 } else { 0.0 });
+        let process = (
+            DiscreteLinearSystem::new(phi).unwrap(),
+            DiscreteNoise::new(q).unwrap(),
+        );
+        let r = SMatrix::<f64, 2, 2>::new(0.5, 0.1, 0.1, 0.8);
+        let selector = LinearMeasurement::<f64, 4, 2>::selecting([2, 0], r).unwrap();
+        let dense = LinearMeasurement::new(
+            SMatrix::<f64, 2, 4>::new(1.0, 0.5, 0.0, -0.25, 0.0, 1.0, 2.0, 0.5),
+            r,
+        )
+        .unwrap();
+        assert!(selector.linear().is_some() && dense.linear().is_some());
+        assert!(Undeclared(&dense).linear().is_none());
+        let p0 = SMatrix::<f64, 4, 4>::from_fn(|i, j| if i == j { 4.0 } else { 0.5 });
+        let prior = Estimate::new(SVector::<f64, 4>::zeros(), p0).unwrap();
+        for sensor in [&selector, &dense] {
+            let mut a = KalmanFilter::with_form(form, prior).unwrap();
+            let mut b = a;
+            for k in 0..200 {
+                a.predict(&process, 0.1).unwrap();
+                b.predict(&process, 0.1).unwrap();
+                let z = SVector::<f64, 2>::new((k as f64 * 0.37).sin(), (k as f64 * 0.11).cos());
+                let declared = a.update(&sensor, &z).unwrap();
+                assert_eq!(
+                    declared,
+                    b.update(&Undeclared(sensor), &z).unwrap(),
+                    "{}",
+                    F::NAME
+                );
+                assert_eq!(bits(&a), bits(&b), "{} at {k}", F::NAME);
+            }
+            let nan = SVector::<f64, 2>::new(f64::NAN, 0.0);
+            let declared = a.update(sensor, &nan).unwrap_err();
+            refused(&mut b, &declared, |b| {
+                b.update(&Undeclared(sensor), &nan).map(|_| ())
+            });
+            assert_eq!(bits(&a), bits(&b));
+        }
+        // R = 0 on a fix of state 1: the first update makes P⁺ singular along it (or is
+        // refused at once); the next is refused, by both routes alike, naming R.
+        let exact = LinearMeasurement::<f64, 4, 1>::selecting([1], SMatrix::zeros()).unwrap();
+        let mut a = KalmanFilter::with_form(form, prior).unwrap();
+        let mut b = a;
+        let z = SVector::<f64, 1>::new(0.5);
+        let mut refusal = None;
+        for _ in 0..2 {
+            let declared = a.update(&exact, &z);
+            let undeclared = b.update(&Undeclared(&exact), &z);
+            assert_eq!(declared, undeclared, "{}", F::NAME);
+            assert_eq!(bits(&a), bits(&b), "{}", F::NAME);
+            refusal = refusal.or(declared.err());
+        }
+        assert!(
+            matches!(
+                refusal,
+                Some(estim::Error::NotPositiveDefinite {
+                    quantity: Quantity::MeasurementNoise,
+                    ..
+                })
+            ),
+            "{}: {refusal:?}",
+            F::NAME
+        );
+    }
+    check(Joseph);
+    check(Ud);
+    check(SquareRoot);
+}
+
 /// A model's Q_d of −10·I is refused (it used to be absorbed: P became −9·I), and so is an
 /// asymmetric Q_d (only its lower triangle used to be read), and an indefinite one with a
 /// non-negative diagonal (the step that would use it names Q_d).

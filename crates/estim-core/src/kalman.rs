@@ -586,16 +586,31 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
             }
             None => SVector::zeros(),
         };
-        let h = model.jacobian(x)?;
-        let selected = selected_states(&h);
-        let lin = Linearized {
-            residual,
-            h,
-            r: model.noise_covariance(),
-            selected,
-        };
-        check_linearized(&lin)?;
-        Ok(lin)
+        match model.linear() {
+            // H and R checked, and H's selector found, when the LinearMeasurement was made
+            // (measured, f64 update: 494 -> 428 instructions at n = 3, m = 1 in the UD form,
+            // 22 084 -> 20 950 at n = 15, m = 6).
+            Some(m) => {
+                check_residual(&residual)?;
+                Ok(Linearized {
+                    residual,
+                    h: Lent::Borrowed(m.matrix()),
+                    r: Lent::Borrowed(m.noise_covariance_matrix()),
+                    selected: m.selected().copied(),
+                })
+            }
+            None => {
+                let h = model.jacobian(x)?;
+                let lin = Linearized {
+                    residual,
+                    selected: selected_states(&h),
+                    h,
+                    r: model.noise_covariance(),
+                };
+                check_linearized(&lin)?;
+                Ok(lin)
+            }
+        }
     }
 
     /// The one route of every update: the form updates the state and its factor, or
@@ -664,19 +679,28 @@ struct Linearized<'m, T: Real, const N: usize, const M: usize> {
     selected: Option<[usize; M]>,
 }
 
+/// Every input of an update checked: $\nu$ ([`check_residual`]), $H$ finite, $R$ a
+/// noise covariance.
 #[inline(always)]
 fn check_linearized<T: Real, const N: usize, const M: usize>(
     lin: &Linearized<'_, T, N, M>,
 ) -> Result<(), Error> {
-    if !is_finite(crate::linalg::entry_sum(&lin.residual))
-        && crate::linalg::first_non_finite(&lin.residual).is_some()
+    check_residual(&lin.residual)?;
+    ensure_finite(&*lin.h, Quantity::MeasurementMatrix)?;
+    ensure_noise_covariance(&*lin.r, Quantity::MeasurementNoise)?;
+    Ok(())
+}
+
+/// $\nu$ finite (a model's residual may overflow where $z$ and $h(\hat x)$ did not).
+#[inline(always)]
+fn check_residual<T: Real, const M: usize>(residual: &SVector<T, M>) -> Result<(), Error> {
+    if !is_finite(crate::linalg::entry_sum(residual))
+        && crate::linalg::first_non_finite(residual).is_some()
     {
         return Err(Error::NonFiniteResult {
             quantity: Quantity::Measurement,
         });
     }
-    ensure_finite(&*lin.h, Quantity::MeasurementMatrix)?;
-    ensure_noise_covariance(&*lin.r, Quantity::MeasurementNoise)?;
     Ok(())
 }
 

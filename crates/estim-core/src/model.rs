@@ -482,7 +482,9 @@ pub trait MeasurementModel<
 ///
 /// A filter recognizes the structure of the $H$ it is handed, with nothing declared: an
 /// $H$ whose rows are rows of the identity (a position fix) is gathered from $P$ instead
-/// of multiplied, with the same result to the bit. [`LinearMeasurement`] lends its $H$.
+/// of multiplied, with the same result to the bit. [`LinearMeasurement`] lends its $H$, and
+/// declares itself [`linear`](Self::linear), so that its $H$ and $R$ are checked and its
+/// structure found once, when it is made.
 ///
 /// ```
 /// use estim_core::{Error, Estimate, KalmanFilter, Lent, MeasurementJacobian, MeasurementModel};
@@ -544,6 +546,21 @@ pub trait MeasurementJacobian<
     /// # Errors
     /// Whatever the model refuses.
     fn jacobian(&self, x: &X) -> Result<Lent<'_, SMatrix<T, M, N>>, Error>;
+
+    /// What the model declares about its form (the guide's [declared linearity][]):
+    /// `Some(m)` when its Jacobian and its noise are those of the [`LinearMeasurement`] `m`
+    /// at every state — $h$ linear (or affine) in the state, $H$ and $R$ constant. A filter
+    /// then takes $H$, $R$ and the structure of $H$ as `m` checked and found them when it
+    /// was made, instead of checking $H$ and $R$ and scanning $H$ at every update (the
+    /// model's own [`measurement`](MeasurementModel::measurement) and
+    /// [`residual`](MeasurementModel::residual) are still used). `None`, the default, is
+    /// always correct; the results are the same either way, to the bit.
+    ///
+    /// [declared linearity]: crate::guide::models#declared-linearity
+    #[inline]
+    fn linear(&self) -> Option<&LinearMeasurement<T, N, M>> {
+        None
+    }
 }
 
 /// What one linearized predict consumes: the propagated mean $f(\hat x, u)$, the
@@ -843,6 +860,10 @@ impl<
     #[inline]
     fn jacobian(&self, x: &X) -> Result<Lent<'_, SMatrix<T, M, N>>, Error> {
         (**self).jacobian(x)
+    }
+    #[inline]
+    fn linear(&self) -> Option<&LinearMeasurement<T, N, M>> {
+        (**self).linear()
     }
 }
 
@@ -1307,5 +1328,11 @@ impl<T: Real, const N: usize, const M: usize> MeasurementJacobian<T, N, M>
     #[inline]
     fn jacobian(&self, _x: &SVector<T, N>) -> Result<Lent<'_, SMatrix<T, M, N>>, Error> {
         Ok(Lent::Borrowed(&self.h))
+    }
+
+    /// Itself: $H$ and $R$ checked, and $H$'s selector found, in [`new`](Self::new).
+    #[inline]
+    fn linear(&self) -> Option<&LinearMeasurement<T, N, M>> {
+        Some(self)
     }
 }

@@ -784,66 +784,88 @@ mod tests {
     /// The end-of-step test names what [`check_factored`] names, in its order, though it
     /// tests only the state, the NIS, the pivots and the proof on the way to an `Ok`: a
     /// non-finite entry of the factor off its diagonal is caught by the proof (its row's
-    /// variance is not finite) and named as the covariance's overflow.
+    /// variance is not finite) and named as the covariance's overflow. At 4 states and at
+    /// 15, where the proof forms its factor a column at a time.
     #[test]
     fn the_end_of_step_test_names_the_reason_of_a_refusal() {
-        let lower = |l: &Matrix4<f64>, d: &Vector4<f64>| {
-            let p = l * Matrix4::from_diagonal(d) * l.transpose();
-            Matrix4::from_fn(|i, j| if i >= j { p[(i, j)] } else { 0.0 })
-        };
-        let mut l = Matrix4::identity();
-        l[(2, 1)] = 0.5;
-        let d = Vector4::new(4.0, 2.0, 1.0, 0.5);
-        let x = Vector4::zeros();
-        assert_eq!(ensure_factored(&l, &d, &x, 0.0, lower(&l, &d)), Ok(()));
-        for bad in [f64::INFINITY, f64::NAN] {
-            let mut m = l;
-            m[(3, 0)] = bad;
+        fn check<const N: usize>() {
+            let lower = |l: &SMatrix<f64, N, N>, d: &SVector<f64, N>| {
+                let p = l * SMatrix::<f64, N, N>::from_diagonal(d) * l.transpose();
+                SMatrix::<f64, N, N>::from_fn(|i, j| if i >= j { p[(i, j)] } else { 0.0 })
+            };
+            let mut l = SMatrix::<f64, N, N>::identity();
+            l[(2, 1)] = 0.5;
+            l[(N - 1, 2)] = -0.25;
+            let d = SVector::<f64, N>::from_fn(|i, _| 4.0 * 0.5f64.powi(i as i32));
+            let x = SVector::<f64, N>::zeros();
             assert_eq!(
-                ensure_factored(&m, &d, &x, 0.0, lower(&m, &d)),
-                Err(Error::NonFiniteResult {
-                    quantity: Quantity::Covariance
-                }),
-                "{bad}"
+                ensure_factored(&l, &d, &x, 0.0, lower(&l, &d)),
+                Ok(()),
+                "{N}"
             );
-            // The NIS and then the state are named before the factor.
-            let mut y = x;
-            y[1] = bad;
-            assert_eq!(
-                ensure_factored(&m, &d, &y, 0.0, lower(&m, &d)),
-                Err(Error::NonFiniteResult {
-                    quantity: Quantity::State
-                })
+            for bad in [f64::INFINITY, f64::NAN] {
+                for (i, j) in [(N - 1, 0), (N - 1, N - 2), (1, 0)] {
+                    let mut m = l;
+                    m[(i, j)] = bad;
+                    assert_eq!(
+                        ensure_factored(&m, &d, &x, 0.0, lower(&m, &d)),
+                        Err(Error::NonFiniteResult {
+                            quantity: Quantity::Covariance
+                        }),
+                        "{N}: {bad} at ({i}, {j})"
+                    );
+                }
+                let mut m = l;
+                m[(N - 1, 0)] = bad;
+                // The NIS and then the state are named before the factor.
+                let mut y = x;
+                y[1] = bad;
+                assert_eq!(
+                    ensure_factored(&m, &d, &y, 0.0, lower(&m, &d)),
+                    Err(Error::NonFiniteResult {
+                        quantity: Quantity::State
+                    }),
+                    "{N}"
+                );
+                assert_eq!(
+                    ensure_factored(&m, &d, &y, bad, lower(&m, &d)),
+                    Err(Error::NonFiniteResult {
+                        quantity: Quantity::NormalizedInnovation
+                    }),
+                    "{N}"
+                );
+            }
+            // A pivot that is not positive is named by its index; one whose reconstruction
+            // fails the proof, by the proof's pivot.
+            let mut e = d;
+            e[2] = -1.0;
+            assert!(
+                matches!(
+                    ensure_factored(&l, &e, &x, 0.0, lower(&l, &d)),
+                    Err(Error::NotPositiveDefinite {
+                        quantity: Quantity::Covariance,
+                        pivot: 2,
+                        ..
+                    })
+                ),
+                "{N}"
             );
-            assert_eq!(
-                ensure_factored(&m, &d, &y, bad, lower(&m, &d)),
-                Err(Error::NonFiniteResult {
-                    quantity: Quantity::NormalizedInnovation
-                })
+            let mut singular = lower(&l, &d);
+            singular[(N - 1, N - 1)] = 0.0;
+            assert!(
+                matches!(
+                    ensure_factored(&l, &d, &x, 0.0, singular),
+                    Err(Error::NotPositiveDefinite {
+                        quantity: Quantity::Covariance,
+                        pivot,
+                        ..
+                    }) if pivot == N - 1
+                ),
+                "{N}"
             );
         }
-        // A pivot that is not positive is named by its index; one whose reconstruction
-        // fails the proof, by the proof's pivot.
-        let mut e = d;
-        e[2] = -1.0;
-        assert!(matches!(
-            ensure_factored(&l, &e, &x, 0.0, lower(&l, &d)),
-            Err(Error::NotPositiveDefinite {
-                quantity: Quantity::Covariance,
-                pivot: 2,
-                ..
-            })
-        ));
-        let mut singular = lower(&l, &d);
-        singular[(3, 3)] = 0.0;
-        assert!(matches!(
-            ensure_factored(&l, &d, &x, 0.0, singular),
-            Err(Error::NotPositiveDefinite {
-                quantity: Quantity::Covariance,
-                pivot: 3,
-                ..
-            })
-        ));
+        check::<4>();
+        check::<15>();
     }
 
     /// The reset's congruence $P \leftarrow J P J^\mathsf{T}$ in every form: the product to

@@ -65,13 +65,7 @@ impl<T: Real, const N: usize> CholeskyFactor<T, N> {
                 s[(i, j)] = T::zero();
             }
         }
-        ensure_factored(
-            &s,
-            &s.diagonal(),
-            &SVector::zeros(),
-            -T::zero(),
-            lower_covariance(&s),
-        )?;
+        ensure_root(&s, &SVector::zeros(), -T::zero())?;
         Ok(Self { s, noise })
     }
 }
@@ -151,7 +145,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         let g = fresh.as_ref().unwrap_or(self.noise.factor());
         let r = householder(phi, &self.s, &g.g, &g.d, g.diagonal)
             .map_err(|(i, sigma)| time_update_refusal(i, sigma))?;
-        ensure_factored(&r, &r.diagonal(), state, -T::zero(), lower_covariance(&r))?;
+        ensure_root(&r, state, -T::zero())?;
         self.s = r;
         self.noise.remember(q, fresh);
         Ok(())
@@ -163,13 +157,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
     fn transform(&mut self, j: &SMatrix<T, N, N>) -> Result<(), Error> {
         let r = householder(j, &self.s, &SMatrix::identity(), &SVector::zeros(), true)
             .map_err(|(i, sigma)| time_update_refusal(i, sigma))?;
-        ensure_factored(
-            &r,
-            &r.diagonal(),
-            &SVector::zeros(),
-            -T::zero(),
-            lower_covariance(&r),
-        )?;
+        ensure_root(&r, &SVector::zeros(), -T::zero())?;
         self.s = r;
         Ok(())
     }
@@ -228,7 +216,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
             nis += e * e;
         }
         let x_new = *x + dx;
-        ensure_factored(&s, &s.diagonal(), &x_new, nis, lower_covariance(&s))?;
+        ensure_root(&s, &x_new, nis)?;
         self.s = s;
         *x = x_new;
         Ok(Innovation {
@@ -237,6 +225,18 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
             nis,
         })
     }
+}
+
+/// The end-of-step test of a computed root $S$ ([`ensure_factored`], $S$'s diagonal the
+/// pivots): the state and NIS finite, the diagonal positive and normal, and the covariance
+/// $S S^\mathsf{T}$ a user reads proved positive definite.
+#[inline(always)]
+fn ensure_root<T: Real, const N: usize>(
+    s: &SMatrix<T, N, N>,
+    state: &SVector<T, N>,
+    nis: T,
+) -> Result<(), Error> {
+    ensure_factored(s, &s.diagonal(), state, nis, lower_covariance(s))
 }
 
 /// The lower triangle of $P = S S^\mathsf{T}$, $P_{ij} = \sum_{k \le j} S_{ik} S_{jk}$ for

@@ -121,7 +121,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         let g = fresh.as_ref().unwrap_or(self.noise.factor());
         let (l, d) = mwgs(phi, &self.l, &self.d, &g.g, &g.d)
             .map_err(|(j, dj)| time_update_refusal(j, dj))?;
-        ensure_factored(&l, &d, state, -T::zero(), lower_covariance(&l, &d))?;
+        ensure_ud(&l, &d, state, -T::zero())?;
         self.l = l;
         self.d = d;
         self.noise.remember(q, fresh);
@@ -133,13 +133,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
     fn transform(&mut self, j: &SMatrix<T, N, N>) -> Result<(), Error> {
         let (l, d) = mwgs(j, &self.l, &self.d, &SMatrix::identity(), &SVector::zeros())
             .map_err(|(k, dk)| time_update_refusal(k, dk))?;
-        ensure_factored(
-            &l,
-            &d,
-            &SVector::zeros(),
-            -T::zero(),
-            lower_covariance(&l, &d),
-        )?;
+        ensure_ud(&l, &d, &SVector::zeros(), -T::zero())?;
         self.l = l;
         self.d = d;
         Ok(())
@@ -189,7 +183,7 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
             nis += nu * e;
         }
         let x_new = *x + dx;
-        ensure_factored(&l, &d, &x_new, nis, lower_covariance(&l, &d))?;
+        ensure_ud(&l, &d, &x_new, nis)?;
         self.l = l;
         self.d = d;
         *x = x_new;
@@ -268,6 +262,19 @@ fn sweep_column<T: Real, const N: usize>(
         k[i] += lij * v[j];
     }
     k[j] = v[j];
+}
+
+/// The end-of-step test of a computed $(L, D)$ ([`ensure_factored`], $D$ the pivots): the
+/// state and NIS finite, $D$ positive and normal, and the covariance $L D L^\mathsf{T}$ a
+/// user reads proved positive definite.
+#[inline(always)]
+fn ensure_ud<T: Real, const N: usize>(
+    l: &SMatrix<T, N, N>,
+    d: &SVector<T, N>,
+    state: &SVector<T, N>,
+    nis: T,
+) -> Result<(), Error> {
+    ensure_factored(l, d, state, nis, lower_covariance(l, d))
 }
 
 /// The lower triangle of $P = L D L^\mathsf{T}$, $P_{ij} = \sum_{k \le j} L_{ik} D_k L_{jk}$
