@@ -652,8 +652,9 @@ impl<const N: usize, const M: usize> MeasurementJacobian<f64, N, M> for Undeclar
 /// the same measurement handed over by a model that declares nothing: the same innovation,
 /// state and covariance to the bit over 200 predicts and updates, for a selector $H$ and a
 /// dense one with a correlated $R$, through the `&H` a filter may be handed; and the same
-/// refusals, naming the same quantity (a non-finite $z$, an $R = 0$ fix repeated until
-/// $P^+$ is singular along it), with the filter left as it was.
+/// refusals, naming the same quantity (a non-finite $z$, an $R$ with no decorrelating
+/// factor, an $R = 0$ fix repeated until $P^+$ is singular along it), with the filter left
+/// as it was.
 #[test]
 fn a_declared_linear_measurement_updates_as_one_that_declares_nothing() {
     fn check<F: CovarianceForm>(form: F) {
@@ -701,6 +702,35 @@ fn a_declared_linear_measurement_updates_as_one_that_declares_nothing() {
                 b.update(&Undeclared(sensor), &nan).map(|_| ())
             });
             assert_eq!(bits(&a), bits(&b));
+        }
+        // An R that `LinearMeasurement::new` accepts (positive semi-definite to √ε) but
+        // that has no U_R D_R U_Rᵀ factor (a pivot of −2e-10): the factored forms refuse it
+        // naming R, by both routes alike (the declared one found that at construction).
+        let r_bad = SMatrix::<f64, 2, 2>::new(1.0, 1.0 + 1e-10, 1.0 + 1e-10, 1.0);
+        let indefinite = LinearMeasurement::<f64, 4, 2>::selecting([0, 1], r_bad).unwrap();
+        let mut a = KalmanFilter::with_form(form, prior).unwrap();
+        let mut b = a;
+        let z = SVector::<f64, 2>::new(0.5, -0.5);
+        let declared = a.update(&indefinite, &z);
+        assert_eq!(
+            declared,
+            b.update(&Undeclared(&indefinite), &z),
+            "{}",
+            F::NAME
+        );
+        assert_eq!(bits(&a), bits(&b), "{}", F::NAME);
+        if F::NAME != "joseph" {
+            assert!(
+                matches!(
+                    declared,
+                    Err(estim::Error::NotPositiveDefinite {
+                        quantity: Quantity::MeasurementNoise,
+                        ..
+                    })
+                ),
+                "{}: {declared:?}",
+                F::NAME
+            );
         }
         // R = 0 on a fix of state 1: the first update makes P⁺ singular along it (or is
         // refused at once); the next is refused, by both routes alike, naming R.

@@ -596,8 +596,10 @@ fn sensor_strategy() -> impl Strategy<Value = Sensor<f64>> {
     })
 }
 
-/// What a user may do to a small history (4 steps, 2 measurements a step).
+/// What a user may do to a small history (4 steps, 2 measurements a step). (A strategy's
+/// values: the size of the largest variant does not matter.)
 #[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)]
 enum Action {
     Predict(f64),
     /// A measurement valid `age` before now (negative: in the future), possibly limited.

@@ -4,7 +4,9 @@
 //! [Kalman filter loop]: crate::guide::kalman_filter#the-filter-loop
 //! [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
 
-use crate::covariance::{CovarianceFactor, CovarianceForm, DenseFactor, FormKind, Joseph};
+use crate::covariance::{
+    CovarianceFactor, CovarianceForm, Decorrelation, DenseFactor, FormKind, Joseph,
+};
 use crate::estimate::ensure_state_finite;
 use crate::linalg::{Ldlt, ensure_finite, ensure_noise_covariance, is_finite, selected_states};
 use crate::{
@@ -82,6 +84,7 @@ pub fn update_gaussian<T: Real, const N: usize, const M: usize>(
         h: Lent::Borrowed(h),
         r: Lent::Borrowed(r),
         selected: selected_states(h),
+        decorrelation: None,
     };
     check_linearized(&lent)?;
     let innovation = filter.commit_update(&lent)?;
@@ -587,9 +590,10 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
             None => SVector::zeros(),
         };
         match model.linear() {
-            // H and R checked, and H's selector found, when the LinearMeasurement was made
-            // (measured, f64 update: 494 -> 428 instructions at n = 3, m = 1 in the UD form,
-            // 22 084 -> 20 950 at n = 15, m = 6).
+            // H and R checked, H's selector found and R's decorrelation computed when the
+            // LinearMeasurement was made (measured, f64 UD update: 494 -> 428 instructions
+            // at n = 3, m = 1, 22 084 -> 20 950 at n = 15, m = 6; the factor of a full R
+            // another 85 at n = 6, m = 2).
             Some(m) => {
                 check_residual(&residual)?;
                 Ok(Linearized {
@@ -597,6 +601,7 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
                     h: Lent::Borrowed(m.matrix()),
                     r: Lent::Borrowed(m.noise_covariance_matrix()),
                     selected: m.selected().copied(),
+                    decorrelation: Some(m.decorrelation()),
                 })
             }
             None => {
@@ -606,6 +611,7 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
                     selected: selected_states(&h),
                     h,
                     r: model.noise_covariance(),
+                    decorrelation: None,
                 };
                 check_linearized(&lin)?;
                 Ok(lin)
@@ -622,9 +628,14 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
     ) -> Result<Innovation<T, M>, Error> {
         let result = match self.state.as_vector_mut() {
             // A vector: x̂ + Kν in the form, as written.
-            Some(x) => self
-                .factor
-                .update(x, &lin.residual, &lin.h, lin.selected.as_ref(), &lin.r),
+            Some(x) => self.factor.update(
+                x,
+                &lin.residual,
+                &lin.h,
+                lin.selected.as_ref(),
+                &lin.r,
+                lin.decorrelation,
+            ),
             None => self
                 .commit_update_on_manifold(lin)
                 .map(|(innovation, _)| innovation),
@@ -654,6 +665,7 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
             &lin.h,
             lin.selected.as_ref(),
             &lin.r,
+            lin.decorrelation,
         )?;
         let next = self.state.plus(&correction);
         if !next.is_finite() {
@@ -671,12 +683,14 @@ impl<T: Real, const N: usize, F: CovarianceForm, X: Manifold<T, N>> KalmanFilter
 }
 
 /// A measurement prepared for an update: the residual, $H$ and $R$ (lent by the model or
-/// computed), and the selected states of a selector $H$.
+/// computed), the selected states of a selector $H$, and the decorrelation of $R$ when the
+/// model holds it (a [`LinearMeasurement`](crate::LinearMeasurement)).
 struct Linearized<'m, T: Real, const N: usize, const M: usize> {
     residual: SVector<T, M>,
     h: Lent<'m, SMatrix<T, M, N>>,
     r: Lent<'m, SMatrix<T, M, M>>,
     selected: Option<[usize; M]>,
+    decorrelation: Option<&'m Decorrelation<T, M>>,
 }
 
 /// Every input of an update checked: $\nu$ ([`check_residual`]), $H$ finite, $R$ a

@@ -7,6 +7,7 @@
 //!
 //! [state-space model]: crate::guide::models#the-state-space-model
 
+use crate::covariance::Decorrelation;
 use crate::linalg::{ensure_finite, is_finite, validate_psd};
 use crate::{Error, Manifold, Quantity, Real};
 use nalgebra::{SMatrix, SVector};
@@ -550,8 +551,9 @@ pub trait MeasurementJacobian<
     /// What the model declares about its form (the guide's [declared linearity][]):
     /// `Some(m)` when its Jacobian and its noise are those of the [`LinearMeasurement`] `m`
     /// at every state — $h$ linear (or affine) in the state, $H$ and $R$ constant. A filter
-    /// then takes $H$, $R$ and the structure of $H$ as `m` checked and found them when it
-    /// was made, instead of checking $H$ and $R$ and scanning $H$ at every update (the
+    /// then takes $H$, $R$, the structure of $H$ and the factor of a correlated $R$ as `m`
+    /// checked and found them when it was made, instead of checking $H$ and $R$, scanning
+    /// $H$ and factoring $R$ at every update (the
     /// model's own [`measurement`](MeasurementModel::measurement) and
     /// [`residual`](MeasurementModel::residual) are still used). `None`, the default, is
     /// always correct; the results are the same either way, to the bit.
@@ -1229,6 +1231,9 @@ pub struct LinearMeasurement<T: Real, const N: usize, const M: usize> {
     /// The measured states when $H$ is a selector ([`LinearMeasurement::selecting`], or an
     /// $H$ found to be one).
     selected: Option<[usize; M]>,
+    /// How $R$ decorrelates (diagonal, or its factor $U_R D_R U_R^\mathsf{T}$), for the
+    /// factored forms' scalar updates: found once, here, not at every update.
+    decorrelation: Decorrelation<T, M>,
 }
 
 impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
@@ -1257,6 +1262,7 @@ impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
         )?;
         Ok(Self {
             selected: crate::linalg::selected_states(&matrix),
+            decorrelation: Decorrelation::of(&r),
             h: matrix,
             r,
         })
@@ -1303,6 +1309,12 @@ impl<T: Real, const N: usize, const M: usize> LinearMeasurement<T, N, M> {
     pub fn noise_covariance_matrix(&self) -> &SMatrix<T, M, M> {
         &self.r
     }
+
+    /// How $R$ decorrelates, found in [`new`](Self::new).
+    #[inline]
+    pub(crate) fn decorrelation(&self) -> &Decorrelation<T, M> {
+        &self.decorrelation
+    }
 }
 
 impl<T: Real, const N: usize, const M: usize> MeasurementModel<T, N, M>
@@ -1330,7 +1342,8 @@ impl<T: Real, const N: usize, const M: usize> MeasurementJacobian<T, N, M>
         Ok(Lent::Borrowed(&self.h))
     }
 
-    /// Itself: $H$ and $R$ checked, and $H$'s selector found, in [`new`](Self::new).
+    /// Itself: $H$ and $R$ checked, $H$'s selector found and $R$'s decorrelation computed,
+    /// in [`new`](Self::new).
     #[inline]
     fn linear(&self) -> Option<&LinearMeasurement<T, N, M>> {
         Some(self)

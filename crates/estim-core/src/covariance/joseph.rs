@@ -3,7 +3,7 @@
 //! [Kalman filter loop]: crate::guide::kalman_filter#the-filter-loop
 //! [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
 
-use super::{CovarianceFactor, NoiseCheck, sealed};
+use super::{CovarianceFactor, Decorrelation, NoiseCheck, sealed};
 use crate::linalg::{
     Ldlt, Terms, entry_sum, first_non_finite, is_finite, mirror_lower, product_columns,
     product_columns_checked, product_terms_checked,
@@ -203,6 +203,8 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for DenseFactor<T, N> {
         h: &SMatrix<T, M, N>,
         selected: Option<&[usize; M]>,
         r: &SMatrix<T, M, M>,
+        // The Joseph form factors S, never R alone.
+        _decorrelation: Option<&Decorrelation<T, M>>,
     ) -> Result<Innovation<T, M>, Error> {
         let p = &self.p;
         let mut u = SMatrix::<T, N, M>::zeros();
@@ -557,8 +559,10 @@ mod tests {
                 xf = sf;
                 xd = sd;
                 let nu = SVector::<T, M>::from_fn(|_, _| cast(lcg(&mut rng)));
-                let a = fast.update(&mut xf, &nu, &h, Some(&states), &r).unwrap();
-                let b = dense.update(&mut xd, &nu, &h, None, &r).unwrap();
+                let a = fast
+                    .update(&mut xf, &nu, &h, Some(&states), &r, None)
+                    .unwrap();
+                let b = dense.update(&mut xd, &nu, &h, None, &r, None).unwrap();
                 assert_eq!(fast.p, dense.p, "update, states {states:?}");
                 assert_eq!(xf, xd);
                 assert_eq!(a, b);
@@ -628,8 +632,8 @@ mod tests {
                 assert_eq!(sparse.p, dense.p, "predict {step}, n = {N}");
                 (xs, xd) = (ss, sd);
                 let nu = SVector::<T, 4>::from_fn(|_, _| cast(lcg(&mut rng)));
-                let a = sparse.update(&mut xs, &nu, &h, None, &r).unwrap();
-                let b = dense.update(&mut xd, &nu, &h, None, &r).unwrap();
+                let a = sparse.update(&mut xs, &nu, &h, None, &r, None).unwrap();
+                let b = dense.update(&mut xd, &nu, &h, None, &r, None).unwrap();
                 assert_eq!(sparse.p, dense.p);
                 assert_eq!(a, b);
             }

@@ -245,7 +245,8 @@ pub trait CovarianceFactor<T: Real, const N: usize>:
     fn transform(&mut self, j: &SMatrix<T, N, N>) -> Result<(), Error>;
 
     /// The measurement update of `x` and the factor with residual $\nu$, Jacobian $H$
-    /// (`selected`: $H$ is these rows of the identity) and noise $R$.
+    /// (`selected`: $H$ is these rows of the identity) and noise $R$ (`decorrelation`: its
+    /// decorrelation, when known).
     #[doc(hidden)]
     fn update<const M: usize>(
         &mut self,
@@ -254,6 +255,7 @@ pub trait CovarianceFactor<T: Real, const N: usize>:
         h: &SMatrix<T, M, N>,
         selected: Option<&[usize; M]>,
         r: &SMatrix<T, M, M>,
+        decorrelation: Option<&Decorrelation<T, M>>,
     ) -> Result<Innovation<T, M>, Error>;
 }
 
@@ -342,7 +344,32 @@ pub(crate) struct Scalars<T: Real, const N: usize, const M: usize> {
     pub(crate) selected: Option<[usize; M]>,
 }
 
-/// Decorrelates a measurement into [`Scalars`].
+/// How a measurement noise $R$ decorrelates ([`decorrelate`]): a diagonal $R$ as it is,
+/// any other by its factor $R = U_R D_R U_R^\mathsf{T}$ (or the refusal of it, an
+/// indefinite $R$). Found once per distinct $R$ by whoever holds it: a
+/// [`LinearMeasurement`](crate::LinearMeasurement) when it is made, so that an update
+/// with it factors nothing.
+#[doc(hidden)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decorrelation<T: Real, const M: usize> {
+    /// `None` for a diagonal $R$; `Some(None)` when $R$ has no factor (the update that
+    /// uses it factors it again, to name the pivot in its refusal).
+    factor: Option<Option<Udu<T, M>>>,
+}
+
+impl<T: Real, const M: usize> Decorrelation<T, M> {
+    /// The decorrelation of `r` (symmetric, its lower triangle read).
+    #[inline]
+    pub(crate) fn of(r: &SMatrix<T, M, M>) -> Self {
+        let diagonal = (0..M).all(|j| (0..M).all(|i| i == j || r[(i, j)] == T::zero()));
+        Self {
+            factor: (!diagonal).then(|| udu(r, false, Quantity::MeasurementNoise).ok()),
+        }
+    }
+}
+
+/// Decorrelates a measurement into [`Scalars`], with the decorrelation of $R$ when it is
+/// `known` (else found here).
 ///
 /// # Errors
 /// [`Error::NotPositiveDefinite`] for [`Quantity::MeasurementNoise`] if $R$ is indefinite.
@@ -352,24 +379,44 @@ pub(crate) fn decorrelate<T: Real, const N: usize, const M: usize>(
     h: &SMatrix<T, M, N>,
     selected: Option<&[usize; M]>,
     r: &SMatrix<T, M, M>,
+    known: Option<&Decorrelation<T, M>>,
 ) -> Result<Scalars<T, N, M>, Error> {
-    let diagonal = (0..M).all(|j| (0..M).all(|i| i == j || r[(i, j)] == T::zero()));
-    if diagonal {
-        return Ok(Scalars {
-            h: *h,
-            variances: r.diagonal(),
-            residual: *residual,
-            selected: selected.copied(),
-        });
-    }
-    let Udu { u, d } = udu(r, false, Quantity::MeasurementNoise)?;
+    // One component is its own decorrelation, whatever is known (a constant test).
+    let found;
+    let factored;
+    let factor = if M == 1 {
+        &None
+    } else {
+        match known {
+            Some(known) => &known.factor,
+            None => {
+                found = Decorrelation::of(r).factor;
+                &found
+            }
+        }
+    };
+    let (u, d) = match factor {
+        None => {
+            return Ok(Scalars {
+                h: *h,
+                variances: r.diagonal(),
+                residual: *residual,
+                selected: selected.copied(),
+            });
+        }
+        Some(Some(factor)) => (&factor.u, &factor.d),
+        Some(None) => {
+            factored = udu(r, false, Quantity::MeasurementNoise)?;
+            (&factored.u, &factored.d)
+        }
+    };
     let mut h2 = *h;
-    solve_unit_upper(&u, &mut h2);
+    solve_unit_upper(u, &mut h2);
     let mut nu = *residual;
-    solve_unit_upper(&u, &mut nu);
+    solve_unit_upper(u, &mut nu);
     Ok(Scalars {
         h: h2,
-        variances: d,
+        variances: *d,
         residual: nu,
         selected: None,
     })

@@ -4,7 +4,7 @@
 //! [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
 
 use super::{
-    CovarianceFactor, NoiseFactor, decorrelate, ensure_factored, ensure_reported,
+    CovarianceFactor, Decorrelation, NoiseFactor, decorrelate, ensure_factored, ensure_reported,
     innovation_from_lower, lower_product_transposed, sealed, time_update_refusal, usable_pivot,
 };
 use crate::linalg::{Ldlt, mirror_lower, selected_states};
@@ -179,9 +179,10 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for CholeskyFactor<T, N> {
         h: &SMatrix<T, M, N>,
         selected: Option<&[usize; M]>,
         r: &SMatrix<T, M, M>,
+        decorrelation: Option<&Decorrelation<T, M>>,
     ) -> Result<Innovation<T, M>, Error> {
         let covariance = innovation_from_lower(h, &self.s, |_| T::one(), selected, r);
-        let scalars = decorrelate(residual, h, selected, r)?;
+        let scalars = decorrelate(residual, h, selected, r, decorrelation)?;
         let mut s = self.s;
         let mut dx = SVector::<T, N>::zeros();
         let mut nis = -T::zero();

@@ -4,8 +4,8 @@
 //! [covariance forms]: crate::guide::kalman_filter#three-covariance-forms
 
 use super::{
-    CovarianceFactor, NoiseFactor, decorrelate, ensure_factored, innovation_from_lower,
-    lower_product_transposed, sealed, time_update_refusal, usable_pivot,
+    CovarianceFactor, Decorrelation, NoiseFactor, decorrelate, ensure_factored,
+    innovation_from_lower, lower_product_transposed, sealed, time_update_refusal, usable_pivot,
 };
 use crate::linalg::{Udu, ldl, mirror_lower, selected_states};
 use crate::{Error, Innovation, Quantity, Real};
@@ -157,9 +157,10 @@ impl<T: Real, const N: usize> CovarianceFactor<T, N> for UdFactor<T, N> {
         h: &SMatrix<T, M, N>,
         selected: Option<&[usize; M]>,
         r: &SMatrix<T, M, M>,
+        decorrelation: Option<&Decorrelation<T, M>>,
     ) -> Result<Innovation<T, M>, Error> {
         let covariance = innovation_from_lower(h, &self.l, |k| self.d[k], selected, r);
-        let scalars = decorrelate(residual, h, selected, r)?;
+        let scalars = decorrelate(residual, h, selected, r, decorrelation)?;
         let mut l = self.l;
         let mut d = self.d;
         let mut dx = SVector::<T, N>::zeros();
