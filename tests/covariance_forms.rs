@@ -1148,6 +1148,55 @@ mod properties {
         Ok((refused, first))
     }
 
+    /// The same steps taken with `s`'s measurement declared ([`LinearMeasurement`]) and
+    /// undeclared ([`Undeclared`]): the same result and the same filter, to the bit, after
+    /// every predict and update (a refusal's error compared as printed, its value may be
+    /// NaN).
+    fn declared_agrees<F: CovarianceForm>(form: F, s: &Extreme) -> Result<(), TestCaseError> {
+        let process = (
+            DiscreteLinearSystem::new(s.phi).unwrap(),
+            DiscreteNoise::new(s.q).unwrap(),
+        );
+        let sensor = LinearMeasurement::new(s.h, s.r).unwrap();
+        let Ok(prior) = Estimate::new(SVector::zeros(), s.p0) else {
+            return Ok(());
+        };
+        let Ok(mut a) = KalmanFilter::with_form(form, prior) else {
+            return Ok(());
+        };
+        let mut b = a;
+        for (k, z) in s.z.iter().enumerate() {
+            let pa = a.predict(&process, 0.1);
+            let pb = b.predict(&process, 0.1);
+            prop_assert_eq!(std::format!("{pa:?}"), std::format!("{pb:?}"));
+            let ua = a.update(&sensor, z);
+            let ub = b.update(&Undeclared(&sensor), z);
+            prop_assert_eq!(
+                std::format!("{ua:?}"),
+                std::format!("{ub:?}"),
+                "{} step {}",
+                F::NAME,
+                k
+            );
+            prop_assert_eq!(bits(&a), bits(&b), "{} step {}", F::NAME, k);
+        }
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// A declared linear measurement updates every form at extreme conditioning, with a
+        /// correlated $R$ (the decorrelation found once), exactly as the same measurement
+        /// handed over undeclared (checked, scanned and factored at every update).
+        #[test]
+        fn a_declared_measurement_agrees_to_the_bit(s in extreme()) {
+            declared_agrees(Joseph, &s)?;
+            declared_agrees(Ud, &s)?;
+            declared_agrees(SquareRoot, &s)?;
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(96))]
 
