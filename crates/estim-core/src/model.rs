@@ -484,8 +484,8 @@ pub trait MeasurementModel<
 /// A filter recognizes the structure of the $H$ it is handed, with nothing declared: an
 /// $H$ whose rows are rows of the identity (a position fix) is gathered from $P$ instead
 /// of multiplied, with the same result to the bit. [`LinearMeasurement`] lends its $H$, and
-/// declares itself [`linear`](Self::linear), so that its $H$ and $R$ are checked and its
-/// structure found once, when it is made.
+/// declares itself [`linear`](Self::linear), so that its $H$ and $R$ are checked, its
+/// structure found and its $R$ factored once, when it is made.
 ///
 /// ```
 /// use estim_core::{Error, Estimate, KalmanFilter, Lent, MeasurementJacobian, MeasurementModel};
@@ -553,8 +553,8 @@ pub trait MeasurementJacobian<
     /// at every state — $h$ linear (or affine) in the state, $H$ and $R$ constant. A filter
     /// then takes $H$, $R$, the structure of $H$ and the factor of a correlated $R$ as `m`
     /// checked and found them when it was made, instead of checking $H$ and $R$, scanning
-    /// $H$ and factoring $R$ at every update (the
-    /// model's own [`measurement`](MeasurementModel::measurement) and
+    /// $H$ and factoring $R$ at every update (the model's own
+    /// [`measurement`](MeasurementModel::measurement) and
     /// [`residual`](MeasurementModel::residual) are still used). `None`, the default, is
     /// always correct; the results are the same either way, to the bit.
     ///
