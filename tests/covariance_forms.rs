@@ -719,7 +719,7 @@ fn a_declared_linear_measurement_updates_as_one_that_declares_nothing() {
             F::NAME
         );
         assert_eq!(bits(&a), bits(&b), "{}", F::NAME);
-        if F::NAME != "joseph" {
+        if F::KIND != FormKind::Joseph {
             assert!(
                 matches!(
                     declared,

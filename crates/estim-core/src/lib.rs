@@ -89,9 +89,10 @@ extern crate std;
 /// Runs `$body` with `$i` = 0, 1, …, `$n` − 1 in order: up to six, written out one by
 /// one with `$i` a constant, so that every loop bound in the body that depends on it is a
 /// constant too; beyond, as a loop. For the sweeps of the factored forms and the proof of a
-/// covariance, whose loop over the columns the compiler does not unroll (its body is large), leaving their inner loops
-/// of a few iterations each with a run-time bound. `$n` is a const generic: the match is
-/// decided at compile time, and `?` in the body returns from the enclosing function.
+/// covariance, whose loop over the columns the compiler does not unroll (its body is
+/// large), leaving their inner loops of a few iterations each with a run-time bound. `$n`
+/// is a const generic: the match is decided at compile time, and `?` in the body returns
+/// from the enclosing function.
 macro_rules! unrolled {
     ($n:expr, $i:ident => $body:block) => {
         match $n {

@@ -213,10 +213,9 @@ fn bierman<T: Real, const N: usize, const SELECTOR: bool>(
     last: usize,
 ) -> (SVector<T, N>, T) {
     // One reciprocal per j: 1/α_j serves D⁺_j now and λ (as 1/β) at the next j.
-    let (alpha, inv_alpha) = (r, T::one() / r);
+    let mut alpha_inv = (r, T::one() / r);
     let mut k = SVector::<T, N>::zeros();
     let top = if SELECTOR { last.min(N - 1) + 1 } else { N };
-    let mut alpha_inv = (alpha, inv_alpha);
     if SELECTOR && N <= 6 {
         // A selector's sweep written out (unrolled!), every inner bound a constant:
         // measured, f64 update (3, 1) 540 -> 504 instructions, (6, 3) 2 465 -> 2 140. (The
@@ -224,7 +223,7 @@ fn bierman<T: Real, const N: usize, const SELECTOR: bool>(
         // measured 92 more at (6, 2).)
         unrolled!(N, step => {
             let j = N - 1 - step;
-            if j < top && !(SELECTOR && f[j] == T::zero()) {
+            if j < top && f[j] != T::zero() {
                 sweep_column(j, &mut alpha_inv, l, d, f, v, &mut k);
             }
         });
